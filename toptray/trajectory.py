@@ -164,7 +164,7 @@ def samples_table(smp: Samples) -> np.ndarray:
     )
 
 
-def atomic_write(path: str | os.PathLike, write) -> None:
+def atomic_write(path: str | os.PathLike, write, binary: bool = False) -> None:
     """Call ``write(file)`` on a temporary file beside ``path``, then rename it into place.
 
     Nothing is left at ``path`` (or beside it) when writing fails."""
@@ -172,7 +172,7 @@ def atomic_write(path: str | os.PathLike, write) -> None:
     directory = os.path.dirname(os.path.abspath(path))
     fd, tmp = tempfile.mkstemp(prefix=".toptray-", suffix=".tmp", dir=directory)
     try:
-        with os.fdopen(fd, "w", newline="") as f:
+        with os.fdopen(fd, "wb") if binary else os.fdopen(fd, "w", newline="") as f:
             write(f)
             f.flush()
             os.fsync(f.fileno())

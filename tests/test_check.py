@@ -1,0 +1,62 @@
+"""The independent check must fail plans that are not feasible."""
+
+import numpy as np
+import pytest
+
+from conftest import line_task
+from toptray import Cylinder, Limits, Task, check_samples, plan
+from toptray.check import samples_from_csv
+
+
+def test_plan_for_a_wider_cylinder_fails_for_the_true_one():
+    wide = line_task("horizontal", radius=0.012)
+    true = line_task("horizontal", radius=0.008)
+    res = plan(wide, "paper")
+    rep = check_samples(res.trajectory.sample_1khz(), true)
+    assert not rep.passed
+    assert any("centre of pressure" in v for v in rep.violations)
+    assert rep.metrics["max_cop_ratio"] > 1.3
+
+
+def test_plan_with_high_friction_fails_with_low_friction():
+    delta = np.array([0.5, 0.0, 0.0])
+    planned = Task(delta, Cylinder(0.05, 0.03, friction=0.9))
+    actual = Task(delta, Cylinder(0.05, 0.03, friction=0.2))
+    res = plan(planned, "scurve")
+    rep = check_samples(res.trajectory.sample_1khz(), actual)
+    assert not rep.passed
+    assert any("friction" in v for v in rep.violations)
+
+
+def test_tighter_limits_are_reported():
+    task = line_task("horizontal")
+    res = plan(task, "scurve")
+    slow = Task(task.delta, task.body, Limits(velocity=0.3))
+    rep = check_samples(res.trajectory.sample_1khz(), slow)
+    assert any(v.startswith("speed") for v in rep.violations)
+
+
+def test_wrong_target_and_nan_are_reported():
+    task = line_task("horizontal")
+    res = plan(task, "scurve")
+    other = Task(np.array([0.6, 0.0, 0.0]), task.body)
+    assert any("ends" in v for v in check_samples(res.trajectory.sample_1khz(), other).violations)
+    smp = res.trajectory.sample_1khz()
+    smp.acceleration[10, 0] = np.nan
+    assert not check_samples(smp, task).passed
+
+
+def test_csv_finite_differences_reproduce_the_analytic_samples(tmp_path):
+    """The CSV check sees what the planner sampled, to finite-difference accuracy."""
+    task = line_task("paper")
+    res = plan(task, "paper")
+    path = tmp_path / "p.csv"
+    res.trajectory.to_csv(path)
+    fd = samples_from_csv(path)
+    an = res.trajectory.sample_1khz()
+    np.testing.assert_allclose(fd.position, an.position, atol=1e-12)
+    # central differences of a piecewise cubic at 1 ms: error <= j dt^2 / 6 ~ 1e-3 m/s
+    assert np.max(np.abs(fd.velocity - an.velocity)) < 2e-3
+    inner = slice(5, -5)
+    assert np.median(np.abs(fd.acceleration[inner] - an.acceleration[inner])) < 1e-2
+    assert np.median(np.abs(fd.omega[inner] - an.omega[inner])) < 1e-3

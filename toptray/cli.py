@@ -1,0 +1,240 @@
+"""Command line: ``toptray plan`` (and ``toptray check``).
+
+Exit codes: 0 success; 2 invalid input (one line naming the bad value); 3 no feasible plan
+or a plan that failed the independent check (one line saying why). Output files are written
+only for plans that passed the check, atomically (temporary file, then rename).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import sys
+
+import numpy as np
+
+from .errors import InvalidInput, ToptrayError
+from .model import DEFAULT_FRICTION, PAPER_DELTA, Cylinder, Limits, Task
+
+EXIT_OK, EXIT_INVALID, EXIT_INFEASIBLE = 0, 2, 3
+
+DEFAULT_METHOD = "paper"
+
+DESCRIPTION = """\
+Plan the fastest rest-to-rest transport of a cylinder standing loose on a robot-held tray
+along a straight line, so that it neither tips, slides nor lifts. Without options this plans
+the seed paper's experiment: 0.5 m at pi/8 upwards in the x-z plane, an aluminium cylinder
+r = 8 mm, h = 0.2 m, and the paper's limits. Every plan is checked independently on its 1 kHz
+samples before anything is printed as a result or written to a file.
+"""
+
+EPILOG = """\
+methods:
+  scurve   level tray, time-optimal jerk-limited S-curve (the paper's baseline)
+  paper    the paper's planner: the tray leans with an S-curve, the translation follows the
+           centre-of-pressure balance (Eq. 2, physically correct sign)
+  optimal  time-optimal plan (CasADi direct collocation); not in this version yet
+
+examples:
+  toptray plan                                   # the paper's experiment, readable summary
+  toptray plan --method scurve --json            # one JSON object on stdout
+  toptray plan --delta 0.3 0.2 -0.1 --radius 0.01 --height 0.15 --out plan.csv --plot plan.png
+  toptray check plan.csv --delta 0.3 0.2 -0.1 --radius 0.01 --height 0.15
+
+units: metres, seconds, kilograms, radians. Exit codes: 0 ok, 2 invalid input, 3 no feasible plan.
+"""
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse with one-line errors (exit 2) instead of usage dumps."""
+
+    def error(self, message):  # noqa: D401
+        raise InvalidInput(message)
+
+
+def _add_task_arguments(p: argparse.ArgumentParser) -> None:
+    g = p.add_argument_group("task")
+    g.add_argument("--delta", nargs=3, type=float, metavar=("DX", "DY", "DZ"), default=list(PAPER_DELTA),
+                   help="displacement of the object's base centre, world frame, z up [m] (default: 0.5 m at pi/8 up in x-z)")
+    g.add_argument("--start", nargs=3, type=float, metavar=("X", "Y", "Z"), default=[0.0, 0.0, 0.0],
+                   help="start point of the base centre [m] (default: origin)")
+    g.add_argument("--radius", type=float, default=0.008, metavar="R", help="cylinder base radius [m] (default 0.008)")
+    g.add_argument("--height", type=float, default=0.2, metavar="H", help="cylinder height [m] (default 0.2)")
+    g.add_argument("--mass", type=float, default=None, metavar="M", help="cylinder mass [kg] (default: aluminium, 2700 kg/m^3)")
+    g.add_argument("--friction", type=float, default=DEFAULT_FRICTION, metavar="MU",
+                   help=f"friction coefficient object/tray (default {DEFAULT_FRICTION})")
+    g.add_argument("--margin", type=float, default=0.0, metavar="F",
+                   help="safety margin in [0, 1): CoP within (1-F) r, friction within (1-F) mu (default 0)")
+    lim = Limits()
+    g = p.add_argument_group("limits (defaults: the paper's)")
+    for flag, attr, unit in (
+        ("--max-velocity", "velocity", "m/s"),
+        ("--max-acceleration", "acceleration", "m/s^2"),
+        ("--max-jerk", "jerk", "m/s^3"),
+        ("--max-angular-velocity", "angular_velocity", "rad/s"),
+        ("--max-angular-acceleration", "angular_acceleration", "rad/s^2"),
+        ("--max-angular-jerk", "angular_jerk", "rad/s^3"),
+    ):
+        g.add_argument(flag, type=float, default=getattr(lim, attr), dest=attr, metavar="X",
+                       help=f"[{unit}] (default {getattr(lim, attr):g})")
+
+
+def _task_from(args) -> Task:
+    limits = Limits(
+        velocity=args.velocity,
+        acceleration=args.acceleration,
+        jerk=args.jerk,
+        angular_velocity=args.angular_velocity,
+        angular_acceleration=args.angular_acceleration,
+        angular_jerk=args.angular_jerk,
+    )
+    body = Cylinder(args.radius, args.height, args.mass, args.friction)
+    return Task(np.array(args.delta), body, limits, np.array(args.start), args.margin)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = _Parser(prog="toptray", description=DESCRIPTION, epilog=EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
+    sub = p.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
+    sub.required = True
+    pp = sub.add_parser("plan", help="plan a transport (see toptray plan --help)", description=DESCRIPTION, epilog=EPILOG,
+                        formatter_class=argparse.RawDescriptionHelpFormatter)
+    _add_task_arguments(pp)
+    g = pp.add_argument_group("planner and output")
+    g.add_argument("--method", choices=["scurve", "paper", "optimal"], default=DEFAULT_METHOD,
+                   help=f"planner (default {DEFAULT_METHOD})")
+    g.add_argument("--out", metavar="FILE.csv", help="write the 1 kHz trajectory as CSV (t,x,y,z,qw,qx,qy,qz,...)")
+    g.add_argument("--plot", metavar="FILE.png", help="plot the profiles and contact margins")
+    g.add_argument("--json", action="store_true", help="print one JSON object on stdout instead of the summary")
+
+    pc = sub.add_parser("check", help="check a trajectory CSV independently (finite differences of its poses)",
+                        formatter_class=argparse.RawDescriptionHelpFormatter,
+                        description="Rebuild velocities and accelerations of FILE.csv from its positions and quaternions "
+                        "and check every contact condition and limit for the given task.")
+    pc.add_argument("file", metavar="FILE.csv")
+    _add_task_arguments(pc)
+    pc.add_argument("--json", action="store_true", help="print one JSON object on stdout")
+    return p
+
+
+def _check_writable(flag: str, path: str | None) -> None:
+    if path is None:
+        return
+    directory = os.path.dirname(os.path.abspath(path)) or "."
+    if not os.path.isdir(directory):
+        raise InvalidInput(f"{flag} {path!r}: directory {directory!r} does not exist")
+    if os.path.isdir(path):
+        raise InvalidInput(f"{flag} {path!r} is a directory")
+    if not os.access(directory, os.W_OK):
+        raise InvalidInput(f"{flag} {path!r}: directory {directory!r} is not writable")
+
+
+def _json_safe(x):
+    if isinstance(x, dict):
+        return {k: _json_safe(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_json_safe(v) for v in x]
+    if isinstance(x, (np.floating, float)):
+        v = float(x)
+        return v if math.isfinite(v) else None
+    if isinstance(x, np.integer):
+        return int(x)
+    if isinstance(x, np.bool_):
+        return bool(x)
+    return x
+
+
+def _summary(task: Task, result, baseline) -> str:
+    m = result.check.metrics
+    d = task.delta
+    lines = [
+        f"toptray plan — method {result.method}",
+        f"  line      delta = ({d[0]:.4g}, {d[1]:.4g}, {d[2]:.4g}) m: {task.distance:.4g} m at "
+        f"{math.degrees(task.elevation):+.1f} deg elevation",
+        f"  object    {task.body.describe()}" + (f", margin {task.margin:g}" if task.margin else ""),
+        f"  duration  {result.duration:.4f} s   (planned in {result.solve_time * 1e3:.1f} ms)",
+    ]
+    if baseline is not None and baseline.ok and result.method != "scurve":
+        red = 100.0 * (1.0 - result.duration / baseline.duration)
+        lines.append(f"  baseline  scurve {baseline.duration:.4f} s -> {red:.1f} % shorter")
+    lines.append(
+        f"  motion    peak speed {m['max_speed']:.3g} m/s, peak acceleration {m['max_acceleration']:.3g} m/s^2, "
+        f"max tilt {m['max_tilt_deg']:.2f} deg"
+    )
+    note = result.info.get("note")
+    if note:
+        lines.append(f"  note      {note}")
+    lines.append(
+        f"  check     {result.check.summary()} on {result.trajectory.sample_1khz().t.size} samples at 1 kHz: "
+        f"max |CoP|/r {m['max_cop_ratio']:.6f}, min normal force {m['min_normal_force']:.4g} N, "
+        f"max friction ratio {m['max_friction_ratio']:.4f}"
+    )
+    return "\n".join(lines)
+
+
+def _cmd_plan(args) -> int:
+    from .api import plan
+    from .trajectory import write_csv
+
+    task = _task_from(args)
+    _check_writable("--out", args.out)
+    _check_writable("--plot", args.plot)
+    result = plan(task, args.method)
+    if not result.ok:
+        if args.json:
+            print(json.dumps(_json_safe(result.summary_dict())))
+        print(f"toptray: no feasible plan ({result.status.value}): {result.message}", file=sys.stderr)
+        return EXIT_INFEASIBLE
+    samples = result.trajectory.sample_1khz()
+    if args.out:
+        write_csv(args.out, samples)
+    if args.plot:
+        from .plot import plot_result
+
+        plot_result(result, task, args.plot)
+    if args.json:
+        print(json.dumps(_json_safe(result.summary_dict())))
+    else:
+        baseline = plan(task, "scurve") if args.method != "scurve" else None
+        print(_summary(task, result, baseline))
+    return EXIT_OK
+
+
+def _cmd_check(args) -> int:
+    from .check import check_csv
+
+    task = _task_from(args)
+    if not os.path.isfile(args.file):
+        raise InvalidInput(f"FILE.csv {args.file!r} does not exist")
+    try:
+        report = check_csv(args.file, task)
+    except (ValueError, KeyError, IndexError, StopIteration) as exc:
+        raise InvalidInput(f"FILE.csv {args.file!r} is not a toptray trajectory CSV ({exc})") from None
+    if args.json:
+        print(json.dumps(_json_safe({"passed": report.passed, "violations": report.violations, **report.metrics})))
+    else:
+        print(f"{args.file}: {report.summary()}; max |CoP|/r {report.metrics.get('max_cop_ratio', float('nan')):.6f}")
+    return EXIT_OK if report.passed else EXIT_INFEASIBLE
+
+
+def main(argv=None) -> int:
+    parser = build_parser()
+    try:
+        args = parser.parse_args(argv)
+        if args.command == "plan":
+            return _cmd_plan(args)
+        return _cmd_check(args)
+    except InvalidInput as exc:
+        print(f"toptray: error: {exc}", file=sys.stderr)
+        return EXIT_INVALID
+    except ToptrayError as exc:
+        print(f"toptray: {exc}", file=sys.stderr)
+        return EXIT_INFEASIBLE
+    except OSError as exc:
+        print(f"toptray: error: cannot write output: {exc}", file=sys.stderr)
+        return EXIT_INVALID
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())
