@@ -20,7 +20,7 @@ from .model import DEFAULT_FRICTION, PAPER_DELTA, Cylinder, Limits, Task
 
 EXIT_OK, EXIT_INVALID, EXIT_INFEASIBLE = 0, 2, 3
 
-DEFAULT_METHOD = "paper"
+DEFAULT_METHOD = "optimal"
 
 DESCRIPTION = """\
 Plan the fastest rest-to-rest transport of a cylinder standing loose on a robot-held tray
@@ -35,7 +35,8 @@ methods:
   scurve   level tray, time-optimal jerk-limited S-curve (the paper's baseline)
   paper    the paper's planner: the tray leans with an S-curve, the translation follows the
            centre-of-pressure balance (Eq. 2, physically correct sign)
-  optimal  time-optimal plan (CasADi direct collocation); not in this version yet
+  optimal  time-optimal plan: CasADi direct collocation (IPOPT or fatrop), warm-started from
+           the paper plan, checked and if needed tightened at 1 kHz (default)
 
 examples:
   toptray plan                                   # the paper's experiment, readable summary
@@ -107,6 +108,13 @@ def build_parser() -> argparse.ArgumentParser:
     g.add_argument("--out", metavar="FILE.csv", help="write the 1 kHz trajectory as CSV (t,x,y,z,qw,qx,qy,qz,...)")
     g.add_argument("--plot", metavar="FILE.png", help="plot the profiles and contact margins")
     g.add_argument("--json", action="store_true", help="print one JSON object on stdout instead of the summary")
+    g = pp.add_argument_group("optimal method")
+    g.add_argument("--no-tilt", action="store_true", help="keep the tray level (the optimum is then the exact S-curve)")
+    g.add_argument("--solver", choices=["ipopt", "fatrop"], default="ipopt", help="NLP solver (default ipopt)")
+    g.add_argument("--warm-start", choices=["paper", "scurve", "cold"], default="paper", dest="warm_start",
+                   help="initial guess (default paper; cold: a straight-line guess, for comparison)")
+    g.add_argument("--mesh", type=int, default=None, metavar="N",
+                   help="intervals per acceleration / deceleration phase (default 15)")
 
     pc = sub.add_parser("check", help="check a trajectory CSV independently (finite differences of its poses)",
                         formatter_class=argparse.RawDescriptionHelpFormatter,
@@ -145,7 +153,7 @@ def _json_safe(x):
     return x
 
 
-def _summary(task: Task, result, baseline) -> str:
+def _summary(task: Task, result, baselines) -> str:
     m = result.check.metrics
     d = task.delta
     lines = [
@@ -155,9 +163,16 @@ def _summary(task: Task, result, baseline) -> str:
         f"  object    {task.body.describe()}" + (f", margin {task.margin:g}" if task.margin else ""),
         f"  duration  {result.duration:.4f} s   (planned in {result.solve_time * 1e3:.1f} ms)",
     ]
-    if baseline is not None and baseline.ok and result.method != "scurve":
-        red = 100.0 * (1.0 - result.duration / baseline.duration)
-        lines.append(f"  baseline  scurve {baseline.duration:.4f} s -> {red:.1f} % shorter")
+    for baseline in baselines:
+        if baseline.ok:
+            red = 100.0 * (1.0 - result.duration / baseline.duration)
+            lines.append(f"  baseline  {baseline.method:6s} {baseline.duration:.4f} s -> {red:.1f} % shorter")
+    if "iterations" in result.info:
+        i = result.info
+        lines.append(
+            f"  solver    {i['solver']} {i['return_status']}, {i['iterations']} iterations, {i['n_variables']} variables, "
+            f"{len(i['rounds'])} solve(s); planned with margin {i['planning_margin']:.2e}"
+        )
     lines.append(
         f"  motion    peak speed {m['max_speed']:.3g} m/s, peak acceleration {m['max_acceleration']:.3g} m/s^2, "
         f"max tilt {m['max_tilt_deg']:.2f} deg"
@@ -180,7 +195,16 @@ def _cmd_plan(args) -> int:
     task = _task_from(args)
     _check_writable("--out", args.out)
     _check_writable("--plot", args.plot)
-    result = plan(task, args.method)
+    options = {}
+    if args.method == "optimal":
+        options = {"solver": args.solver, "warm_start": args.warm_start, "tilt": not args.no_tilt}
+        if args.mesh is not None:
+            if args.mesh < 2:
+                raise InvalidInput(f"--mesh must be an integer >= 2, got {args.mesh}")
+            options["N"] = args.mesh
+    elif args.no_tilt or args.mesh is not None or args.solver != "ipopt" or args.warm_start != "paper":
+        raise InvalidInput(f"--no-tilt, --solver, --warm-start and --mesh apply to --method optimal, not {args.method!r}")
+    result = plan(task, args.method, **options)
     if not result.ok:
         if args.json:
             print(json.dumps(_json_safe(result.summary_dict())))
@@ -196,8 +220,8 @@ def _cmd_plan(args) -> int:
     if args.json:
         print(json.dumps(_json_safe(result.summary_dict())))
     else:
-        baseline = plan(task, "scurve") if args.method != "scurve" else None
-        print(_summary(task, result, baseline))
+        baselines = [plan(task, m) for m in ("scurve", "paper") if m != args.method]
+        print(_summary(task, result, baselines))
     return EXIT_OK
 
 

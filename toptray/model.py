@@ -83,6 +83,16 @@ class Cylinder:
         object.__setattr__(self, "mass", _positive("mass", self.mass))
         object.__setattr__(self, "friction", _positive("friction", self.friction))
 
+    @classmethod
+    def symbolic(cls, radius, height, friction) -> "Cylinder":
+        """A cylinder whose dimensions are CasADi symbols (for parametric optimization
+        problems); validation is skipped and ``mass`` is left unset (mass cancels out of every
+        contact margin)."""
+        obj = object.__new__(cls)
+        for name, val in (("radius", radius), ("height", height), ("mass", None), ("friction", friction)):
+            object.__setattr__(obj, name, val)
+        return obj
+
     @property
     def com_height(self) -> float:
         """Height of the centre of mass above the base centre, h/2 [m]."""

@@ -370,7 +370,12 @@ def plan_paper(task: Task):
         c = cands[k]
         return {f"{name}_tilt_deg": math.degrees(c.tilt), f"{name}_alpha": c.alpha}
 
-    info = {"peak_velocity": v, "cruise_time": cruise, "accel_limit_level": a_acc, "decel_limit_level": a_dec}
+    info = {
+        "peak_velocity": v,
+        "phase_times": (float(t_acc), float(cruise), float(t_dec)),
+        "accel_limit_level": a_acc,
+        "decel_limit_level": a_dec,
+    }
     info.update(describe(ka, acc, "accel"))
     info.update(describe(kd, dec, "decel"))
     info["pure_rotation_tipping_alpha"] = alpha_tip

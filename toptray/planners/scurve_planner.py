@@ -46,5 +46,6 @@ def plan_scurve(task: Task):
         "accel_limit": a_acc,
         "decel_limit": a_dec,
         "peak_velocity": prof.peak_velocity,
+        "phase_times": (sum(prof.durations[:3]), prof.durations[3], sum(prof.durations[4:])),
     }
     return traj, info

@@ -1,0 +1,347 @@
+r"""The tray-level time-optimal control problem, transcribed for CasADi's NLP solvers.
+
+Problem. Move the base centre R along a line of elevation theta from rest to rest over a
+distance p in minimum time T, with the tray level at both ends:
+
+.. math::
+
+    \min_{T, j(\cdot)} T \quad\text{s.t.}\quad
+    \dddot s = j_s,\ \dddot\varphi = j_\varphi,\ \dddot\psi = j_\psi, \quad
+    g_{contact}(s, \varphi, \psi, \dots) \ge 0, \quad |\dot s| \le v_{max},\ \dots
+
+States (9): progress s [m] along the line and its two derivatives; the lean phi about the
+horizontal axis k normal to the line's vertical plane and the roll psi about the line's
+horizontal direction e (R = Rot(k, phi) Rot(e, psi), see :mod:`toptray.trajectory`), each with
+two derivatives. Inputs (3): the jerks. The problem is posed in a canonical frame (line in the
+x-z plane, k = y, e = x); a cylinder's contact conditions do not change under a rotation about
+the vertical, so the solution holds for any horizontal heading.
+
+Transcription and mesh. N intervals, jerk constant on each, each interval with its *own*
+duration h_k >= 0 (T = sum h_k). With constant jerk the states are exact cubics on each
+interval, so collocation of any order >= 3 integrates the chain exactly; the collocation
+condition reduces to the continuity of these cubics at the nodes, which is what is imposed
+(``x_{k+1} = F(x_k, j_k, h_k)``, exact). The free interval lengths are what makes the
+time-optimal structure representable: the optimal jerk is bang-bang with switching times that
+no fixed grid hits (for the level tray the jerk phases last a_acc / j_max = 0.14 ms inside a
+1.5 s motion), and a cruise can be one long interval. The contact conditions (from
+:mod:`toptray.physics`, the same code evaluated on CasADi symbols: no lift, centre of pressure
+in the disc, friction cone, torsion), the angular limits (norms of omega, alpha and d alpha/dt)
+and the speed limit are imposed at every node and at ``interior`` equally spaced points inside
+every interval; acceleration and jerk limits are exact bounds (acceleration is linear on an
+interval). Feasibility between those points is established afterwards on the 1 kHz samples
+(:mod:`toptray.planners.optimal` tightens and re-solves if needed).
+
+Variables are ordered stage-wise, ``[x_0, u_0, x_1, u_1, ..., u_{N-1}, x_N]`` with
+u_k = (j_s, j_phi, j_psi, h_k), and the constraints of stage k are the gap
+``x_{k+1} - F(x_k, u_k)`` followed by its path constraints: the order fatrop needs, with the
+free time carried by the per-stage controls h_k (the objective sum h_k is stage-separable).
+
+The NLP is built once per shape (N, interior points, solver) and reused: the task enters only
+through parameters and bounds.
+"""
+
+from __future__ import annotations
+
+import functools
+import time
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+
+from .model import Cylinder, Task
+from .physics import contact_state
+
+NX = 9  # motion states: (s, s', s''), (phi, phi', phi''), (psi, psi', psi'')
+NXS, NUS = NX + 1, 4  # stage state (motion, interval length h), stage input (3 jerks, dh)
+#: parameter vector layout
+PARAMS = ("distance", "cos_theta", "sin_theta", "radius", "height", "friction", "margin", "min_normal",
+          "v_max", "w_max", "alpha_max", "jr_max", "a_max", "j_max", "h_ref")
+NP = len(PARAMS)
+#: names of the path constraints evaluated at every point (>= 0 safe)
+PATH_NAMES = ("lift", "tipping", "sliding", "torsion", "angular_velocity", "angular_acceleration", "angular_jerk", "speed")
+NPATH = len(PATH_NAMES)
+#: weight of the jerk regularization relative to the time (in units of h_ref)
+REG = 1e-9
+
+
+def _scales(P):
+    """Scale factors of the state and input: x = x_scaled * xsc, u = u_scaled * usc."""
+    prm = dict(zip(PARAMS, ca.vertsplit(P)))
+    xsc = ca.vertcat(prm["distance"], prm["v_max"], prm["a_max"], 1, prm["w_max"], prm["alpha_max"],
+                     1, prm["w_max"], prm["alpha_max"], prm["h_ref"])
+    usc = ca.vertcat(prm["j_max"], prm["jr_max"], prm["jr_max"], prm["h_ref"])
+    return xsc, usc
+
+
+def scales(params: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Numeric :func:`_scales` for a parameter vector."""
+    prm = dict(zip(PARAMS, params))
+    xsc = np.array([prm["distance"], prm["v_max"], prm["a_max"], 1, prm["w_max"], prm["alpha_max"], 1, prm["w_max"], prm["alpha_max"], prm["h_ref"]])
+    usc = np.array([prm["j_max"], prm["jr_max"], prm["jr_max"], prm["h_ref"]])
+    return xsc, usc
+
+
+def _poly(x, jerk, tau):
+    """State after tau [s] with constant jerk (exact cubic), for the three chains."""
+    out = []
+    for i in range(3):
+        p, v, a = x[3 * i], x[3 * i + 1], x[3 * i + 2]
+        j = jerk[i]
+        out += [
+            p + tau * (v + tau * (a / 2 + tau * j / 6)),
+            v + tau * (a + tau * j / 2),
+            a + tau * j,
+        ]
+    return ca.vertcat(*out)
+
+
+def _path(x, jerk, P):
+    """Path constraint margins (>= 0 safe) at one point; see PATH_NAMES."""
+    prm = dict(zip(PARAMS, ca.vertsplit(P)))
+    s, v, a, phi, dphi, ddphi, psi, dpsi, ddpsi = ca.vertsplit(x)
+    _, jphi, jpsi = ca.vertsplit(jerk)
+    cf, sf, cp, sp = ca.cos(phi), ca.sin(phi), ca.cos(psi), ca.sin(psi)
+    R1 = ca.vertcat(ca.horzcat(cf, 0, sf), ca.horzcat(0, 1, 0), ca.horzcat(-sf, 0, cf))  # Rot(y, phi)
+    R2 = ca.vertcat(ca.horzcat(1, 0, 0), ca.horzcat(0, cp, -sp), ca.horzcat(0, sp, cp))  # Rot(x, psi)
+    R = ca.mtimes(R1, R2)
+    k = ca.vertcat(0, 1, 0)
+    w = ca.vertcat(cf, 0, -sf)  # Rot(k, phi) e
+    kxw = ca.vertcat(-sf, 0, -cf)
+    omega = dphi * k + dpsi * w
+    alpha = ddphi * k + ddpsi * w + dphi * dpsi * kxw
+    accel = a * ca.vertcat(prm["cos_theta"], 0, prm["sin_theta"])
+    body = Cylinder.symbolic(prm["radius"], prm["height"], prm["friction"])
+    st = contact_state(body, R, omega, alpha, accel, margin=prm["margin"], min_normal_fraction=prm["min_normal"])
+    ang_v = 1 - (dphi**2 + dpsi**2) / prm["w_max"] ** 2
+    ang_a = 1 - (ddphi**2 + ddpsi**2 + (dphi * dpsi) ** 2) / prm["alpha_max"] ** 2
+    ang_j = 1 - (jphi**2 + (jpsi - dpsi * dphi**2) ** 2 + (2 * ddpsi * dphi + dpsi * ddphi) ** 2) / prm["jr_max"] ** 2
+    speed = 1 - (v / prm["v_max"]) ** 2
+    return ca.vertcat(st.lift, st.tipping, st.sliding, st.torsion, ang_v, ang_a, ang_j, speed)
+
+
+@dataclass
+class RawSolution:
+    """Solver output: stage states X (K+1, 10), inputs U (K, 4), status and statistics."""
+
+    X: np.ndarray
+    U: np.ndarray
+    success: bool
+    return_status: str
+    iterations: int
+    solve_time: float
+    objective: float
+    w: np.ndarray
+    lam_x: np.ndarray
+    lam_g: np.ndarray
+    residuals: dict
+
+
+def stage_blocks(N: int) -> list[str]:
+    """Block of every interval: a jerk ramp, N equal intervals and a jerk ramp for the
+    acceleration (A) and deceleration (D) phases, with one cruise interval between them."""
+    return ["A0"] + ["A"] * N + ["A1", "cruise", "D0"] + ["D"] * N + ["D1"]
+
+
+class TrayOCP:
+    """The transcribed NLP for one shape (see the module docstring). Build with :func:`get_ocp`.
+
+    Stage k has the state (9 motion states, h_k) and the input (3 jerks, dh_k); interval k lasts
+    h_k and h_{k+1} = h_k + dh_k, with dh_k fixed to 0 inside a block, so that the intervals of
+    a block are equal and every block has its own free length.
+    """
+
+    def __init__(self, N: int, interior: int = 2, solver: str = "ipopt", options: tuple = ()):
+        if solver not in ("ipopt", "fatrop"):
+            raise ValueError(f"unknown solver {solver!r}")
+        self.N, self.interior, self.solver_name = N, interior, solver
+        self.blocks = stage_blocks(N)
+        K = self.K = len(self.blocks)
+        t0 = time.perf_counter()
+        xs = ca.SX.sym("x", NXS)  # scaled stage state (motion, h)
+        us = ca.SX.sym("u", NUS)  # scaled stage input (jerks, dh)
+        P = ca.SX.sym("P", NP)
+        xsc, usc = _scales(P)
+        x, u = xs * xsc, us * usc
+        jerk, h = u[:3], x[NX]
+        step = ca.Function("step", [xs, us, P], [ca.vertcat(_poly(x[:NX], jerk, h), h + u[3]) / xsc])
+        pts = [_path(x[:NX], jerk, P)]
+        for i in range(1, interior + 1):
+            pts.append(_path(_poly(x[:NX], jerk, h * i / (interior + 1)), jerk, P))
+        stage_path = ca.Function("stage_path", [xs, us, P], [ca.vertcat(*pts)])
+        self.n_path = NPATH * (interior + 1)
+
+        Xs = [ca.SX.sym(f"x{k}", NXS) for k in range(K + 1)]
+        Us = [ca.SX.sym(f"u{k}", NUS) for k in range(K)]
+        w, g, eq = [], [], []
+        for k in range(K):
+            w += [Xs[k], Us[k]]
+            g.append(Xs[k + 1] - step(Xs[k], Us[k], P))
+            eq += [True] * NXS
+            g.append(stage_path(Xs[k], Us[k], P))
+            eq += [False] * self.n_path
+        w.append(Xs[K])
+        self.nw = K * (NXS + NUS) + NXS
+        # time (in units of h_ref) plus a tiny jerk regularization against flat directions
+        # (intervals of zero length); it moves T* by O(REG) relative
+        f = ca.sum1(ca.vertcat(*[Xs[k][NX] for k in range(K)])) + REG * ca.sumsqr(ca.vertcat(*[Us[k][:3] for k in range(K)]))
+        nlp = {"x": ca.vertcat(*w), "p": P, "f": f, "g": ca.vertcat(*g)}
+        self.ng = nlp["g"].shape[0]
+        self._eq = np.array(eq)
+        if solver == "ipopt":
+            opts = {
+                "ipopt.print_level": 0,
+                "print_time": False,
+                "ipopt.sb": "yes",
+                "ipopt.tol": 1e-9,
+                "ipopt.constr_viol_tol": 1e-9,
+                "ipopt.max_iter": 3000,
+                "ipopt.mu_strategy": "adaptive",
+            }
+        else:
+            opts = {
+                "structure_detection": "auto",
+                "equality": [bool(e) for e in eq],
+                "print_time": False,
+                "fatrop.print_level": 0,
+                "fatrop.tol": 1e-9,
+                "fatrop.max_iter": 3000,
+            }
+        opts.update(dict(options))
+        self.solver = ca.nlpsol("tray_ocp", solver, nlp, opts)
+        self.build_time = time.perf_counter() - t0
+        stride = NXS + NUS
+        self._xi = np.array([k * stride + np.arange(NXS) for k in range(K + 1)])
+        self._ui = np.array([k * stride + NXS + np.arange(NUS) for k in range(K)])
+        rows = NXS + self.n_path
+        self._gap_rows = np.concatenate([k * rows + np.arange(NXS) for k in range(K)])
+        self._path_rows = np.concatenate([k * rows + NXS + np.arange(self.n_path) for k in range(K)])
+
+    @property
+    def n_variables(self) -> int:
+        return self.nw
+
+    def params(self, task: Task, margin: float, limits, h_ref: float) -> np.ndarray:
+        """Parameter vector for ``task`` with the contact ``margin`` and limits used for planning;
+        ``h_ref`` [s] is the time unit of the interval lengths (about the phase time / N)."""
+        theta = task.elevation
+        b = task.body
+        return np.array([
+            task.distance, np.cos(theta), np.sin(theta), b.radius, b.height, b.friction, margin,
+            max(margin, task.min_normal_fraction), limits.velocity, limits.angular_velocity,
+            limits.angular_acceleration, limits.angular_jerk, limits.acceleration, limits.jerk, h_ref,
+        ])
+
+    def bounds(self, task: Task, limits, tilt: bool = True, roll: bool = True, ramp_max: float = np.inf):
+        """(lbx, ubx) of the stage-wise variables (physical units) for a rest-to-rest move.
+
+        The cruise interval starts (and so runs) with zero acceleration and zero tilt rates, so
+        that its constant-velocity, constant-tilt motion is checked exactly at one point; ramp
+        intervals are at most ``ramp_max`` [s] long."""
+        inf = np.inf
+        phi_max = np.radians(80.0) if tilt else 0.0
+        psi_max = np.radians(80.0) if (tilt and roll) else 0.0
+        w_, al_, jr_ = limits.angular_velocity, limits.angular_acceleration, limits.angular_jerk
+        w_phi = (w_, al_) if tilt else (0.0, 0.0)
+        w_psi = (w_, al_) if (tilt and roll) else (0.0, 0.0)
+        x_hi = np.array([inf, limits.velocity, limits.acceleration, phi_max, *w_phi, psi_max, *w_psi, inf])
+        x_lo = -x_hi
+        x_lo[NX] = 0.0  # h >= 0
+        lbx, ubx = np.empty(self.nw), np.empty(self.nw)
+        for k in range(self.K + 1):
+            lbx[self._xi[k]], ubx[self._xi[k]] = x_lo, x_hi
+        for k, blk in enumerate(self.blocks):
+            last_of_block = k + 1 < self.K and self.blocks[k + 1] != blk
+            u_hi = np.array([limits.jerk, jr_ if tilt else 0.0, jr_ if (tilt and roll) else 0.0, inf if last_of_block else 0.0])
+            if blk == "cruise":
+                u_hi[:3] = 0.0
+            lbx[self._ui[k]], ubx[self._ui[k]] = -u_hi, u_hi
+        for k, blk in enumerate(self.blocks):
+            if blk in ("A0", "A1", "D0", "D1"):
+                ubx[self._xi[k][NX]] = ramp_max
+            if blk == "cruise":
+                rates = self._xi[k][[2, 4, 5, 7, 8]]
+                lbx[rates] = ubx[rates] = 0.0
+        lbx[self._xi[0][:NX]] = ubx[self._xi[0][:NX]] = 0.0
+        end = np.zeros(NX)
+        end[0] = task.distance
+        lbx[self._xi[self.K][:NX]] = ubx[self._xi[self.K][:NX]] = end
+        return lbx, ubx
+
+    def constraint_bounds(self):
+        lbg = np.zeros(self.ng)
+        ubg = np.where(self._eq, 0.0, np.inf)
+        return lbg, ubg
+
+    def scale_vector(self, params) -> np.ndarray:
+        """Physical = scaled * this, for the stage-wise variable vector."""
+        xsc, usc = scales(params)
+        return self.pack(np.tile(xsc, (self.K + 1, 1)), np.tile(usc, (self.K, 1)))
+
+    def pack(self, X: np.ndarray, U: np.ndarray) -> np.ndarray:
+        """Stage-wise vector from states X (K+1, 10) and inputs U (K, 4)."""
+        w = np.empty(self.nw)
+        for k in range(self.K + 1):
+            w[self._xi[k]] = X[k]
+        for k in range(self.K):
+            w[self._ui[k]] = U[k]
+        return w
+
+    def guess(self, progress, lean, phase_times, ramps) -> tuple[np.ndarray, np.ndarray]:
+        """Initial states and inputs from signals s(t), phi(t) (JerkSegments), the durations
+        (t_acc, t_cruise, t_dec) of a plan's phases and the lengths (acceleration, deceleration)
+        of the jerk ramps at the ends of each phase."""
+        t_acc, t_cruise, t_dec = phase_times
+        lengths = []
+        for T, ramp in ((t_acc, ramps[0]), (t_dec, ramps[1])):
+            ramp = min(ramp, 0.25 * T)
+            lengths.append((ramp, (T - 2 * ramp) / self.N, ramp))
+        h = [lengths[0][0]] + [lengths[0][1]] * self.N + [lengths[0][2], t_cruise, lengths[1][0]] + [lengths[1][1]] * self.N + [lengths[1][2]]
+        h = np.array(h)
+        t = np.concatenate([[0.0], np.cumsum(h)])
+        X = np.zeros((self.K + 1, NXS))
+        for i in range(3):
+            X[:, i] = progress.evaluate(t, i)
+            if lean is not None:
+                X[:, 3 + i] = lean.evaluate(t, i)
+        X[:-1, NX] = h
+        X[-1, NX] = h[-1]
+        U = np.zeros((self.K, NUS))
+        with np.errstate(divide="ignore", invalid="ignore"):
+            U[:, 0] = np.where(h > 0, np.diff(X[:, 2]) / h, 0.0)
+            U[:, 1] = np.where(h > 0, np.diff(X[:, 5]) / h, 0.0)
+        U[:, 3] = np.append(np.diff(h), 0.0)
+        return X, U
+
+    def solve(self, params, lbx, ubx, w0, lam_x0=None, lam_g0=None) -> RawSolution:
+        """Solve from the physical-unit guess ``w0`` within the physical bounds (multipliers,
+        if given, are those of a previous solve of this OCP with the same scaling)."""
+        lbg, ubg = self.constraint_bounds()
+        sc = self.scale_vector(params)
+        x0 = np.clip(w0, lbx, ubx) / sc
+        args = dict(x0=x0, p=params, lbx=lbx / sc, ubx=ubx / sc, lbg=lbg, ubg=ubg)
+        if lam_x0 is not None and lam_g0 is not None:
+            args.update(lam_x0=lam_x0, lam_g0=lam_g0)
+        t0 = time.perf_counter()
+        sol = self.solver(**args)
+        wall = time.perf_counter() - t0
+        stats = self.solver.stats()
+        w = np.array(sol["x"]).ravel() * sc
+        g = np.array(sol["g"]).ravel()
+        X, U = w[self._xi], w[self._ui]
+        path = g[self._path_rows].reshape(self.K, self.interior + 1, NPATH)
+        residuals = {"dynamics_scaled": float(np.max(np.abs(g[self._gap_rows])))}
+        for i, name in enumerate(PATH_NAMES):
+            residuals[name] = float(max(0.0, -np.min(path[:, :, i])))
+        status = stats.get("return_status", "unknown")
+        return RawSolution(
+            X, U, bool(stats.get("success", False)), str(status), int(stats.get("iter_count", -1)), wall,
+            float(sol["f"]), w, np.array(sol["lam_x"]).ravel(), np.array(sol["lam_g"]).ravel(), residuals,
+        )
+
+
+@functools.lru_cache(maxsize=16)
+def get_ocp(N: int, interior: int = 2, solver: str = "ipopt", options: tuple = ()) -> TrayOCP:
+    """The NLP for this shape, built once per process and reused across solves (``options``:
+    extra solver options as a tuple of (key, value) pairs)."""
+    return TrayOCP(N, interior, solver, options)

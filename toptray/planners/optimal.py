@@ -1,0 +1,231 @@
+r"""Planner ``optimal``: the time-optimal tray motion from the CasADi NLP of :mod:`toptray.ocp`.
+
+Procedure:
+
+1. **Warm start** from the ``paper`` plan (falling back to ``scurve``): its progress and lean
+   are sampled on the stage layout of the NLP, its phase durations set the block lengths.
+   ``warm_start="cold"`` starts instead from a straight-line guess (s linear in time over
+   T_0 = 2 p / v_max + v_max / a_max, tray level) — for comparison only.
+2. **Solve** with IPOPT (default) or fatrop.
+3. **Check at 1 kHz and tighten.** The contact conditions and the angular and speed limits are
+   imposed at the nodes and at interior points of every interval only. The trajectory rebuilt
+   from the solution (exact integration of the jerks) is sampled at 1 kHz and judged by
+   :func:`toptray.check.check_samples` against the *user's* task. Where a quantity exceeds its
+   bound by the measured ratio rho > 1 + ``TIGHTEN_TARGET``, the planner's own copy of that bound
+   is divided by rho (the contact margin: (1 - F_int) <- (1 - F_int) / rho), and the problem is
+   re-solved warm from the last solution; at most ``MAX_ROUNDS`` times.
+4. **Never slower than the analytic plans.** The NLP is non-convex. Should the optimum from the
+   requested start be slower than the faster of the ``paper`` and ``scurve`` plans (by more than
+   ``NEVER_SLOWER_TOL``), it is solved again from the S-curve with tilting allowed, then without
+   tilting (whose optimum is the exact S-curve), and the fastest converged solution is returned
+   (``info["rounds"]`` lists every start). If none clears the bar, the result says so with a
+   ``FAILED`` status; an analytic plan is never substituted.
+
+The result ``info`` carries the solver, its status and iterations, the solve time of each
+round, the NLP's per-constraint residuals at the nodes, the tightened margin and limits.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import replace
+
+import numpy as np
+
+from ..check import check_samples
+from ..errors import Infeasible, InvalidInput
+from ..model import Task
+from ..ocp import NX, get_ocp
+from ..piecewise import JerkSegments
+from .paper import plan_paper
+from .scurve_planner import level_tray_limits, plan_scurve, trajectory_for
+
+DEFAULT_N = 15
+DEFAULT_INTERIOR = 2
+#: 1 kHz acceptance of the planner's own result: ratios above 1 + this trigger a tightened re-solve
+TIGHTEN_TARGET = 1e-6
+MAX_ROUNDS = 5
+#: a converged optimum may exceed the analytic plan it started from by this much relative (the
+#: NLP's own tolerance, 1e-9 on the scaled problem, and its 1e-9 jerk regularization) before it
+#: is reported as a worse local optimum
+NEVER_SLOWER_TOL = 1e-6
+
+
+def _trajectory_from_solution(task: Task, X: np.ndarray, U: np.ndarray):
+    h = np.maximum(X[:-1, NX], 0.0)
+    progress = JerkSegments.from_jerks(h, U[:, 0])
+    # remove the solver's dynamics residual from the end point: scale the progress so that it
+    # ends exactly at the distance (a relative change of the order of the NLP tolerance)
+    if progress.x[-1] > 0:
+        f = task.distance / progress.x[-1]
+        progress = JerkSegments(progress.breaks, progress.jerk * f, progress.x * f, progress.v * f, progress.a * f)
+    lean = JerkSegments.from_jerks(h, U[:, 1])
+    roll = JerkSegments.from_jerks(h, U[:, 2])
+    traj = trajectory_for(task, progress, lean)
+    traj.roll = roll
+    return traj
+
+
+def _reference_plan(task: Task):
+    try:
+        return ("paper",) + plan_paper(task)
+    except Infeasible:
+        return ("scurve",) + plan_scurve(task)
+
+
+def _cold_guess(ocp, task: Task):
+    lim = task.limits
+    T0 = 2.0 * task.distance / lim.velocity + lim.velocity / lim.acceleration
+    prog = JerkSegments.from_jerks([T0], [0.0], v0=task.distance / T0)
+    X, U = ocp.guess(prog, None, (0.45 * T0, 0.1 * T0, 0.45 * T0), (0.01 * T0, 0.01 * T0))
+    X[1:-1, 1] = task.distance / T0
+    X[:, 2] = 0.0
+    U[:, :3] = 0.0
+    return X, U
+
+
+def _vertical_line(task, scurve_plan, ocp, solver):
+    """On a vertical line the exact S-curve is the optimum: with a_R along z, every lean lowers
+    the normal force, f_n = (a_R - g).n - c |omega|^2 <= (a_R - g).z, so the only bounds on the line
+    acceleration (a_max and no lift, f_n >= lambda m g) are never looser with the tray tilted, and
+    the tipping and friction conditions are slack on a level tray (no tangential force). The
+    time-optimal profile under those bounds is the jerk-limited S-curve (checked against ruckig
+    in the tests); the NLP is not needed."""
+    traj, sinfo = scurve_plan
+    info = {
+        "solver": solver, "return_status": "exact (vertical line)", "optimal": True, "iterations": 0,
+        "rounds": [], "starts": 0, "n_variables": ocp.n_variables, "n_constraints": ocp.ng,
+        "mesh_intervals": ocp.K, "build_time": ocp.build_time, "nlp_residuals": {},
+        "planning_margin": task.margin, "warm_start": "none", "warm_start_duration": None,
+        "tilt": False, "roll": False, "max_roll_deg": 0.0,
+        "note": "vertical line: tilting cannot help; the optimum is the exact level-tray S-curve",
+    }
+    return traj, info
+
+
+def _solve_from(task, ocp, start_name, ref_traj, ref_info, tilt, roll, max_rounds):
+    """One solve (with its tightening rounds) from the given start; returns (traj, sol, rounds,
+    margin, limits)."""
+    N = ocp.N
+    if start_name == "cold":
+        X0, U0 = _cold_guess(ocp, task)
+        h_ref = task.distance / task.limits.velocity / N
+    else:
+        # the jerk ramps of a level-tray S-curve: a_acc / j_max and a_dec / j_max
+        a_acc, a_dec = level_tray_limits(task)
+        ramps = (a_acc / task.limits.jerk, a_dec / task.limits.jerk)
+        X0, U0 = ocp.guess(ref_traj.progress, ref_traj.lean if tilt else None, ref_info["phase_times"], ramps)
+        h_ref = max(ref_info["phase_times"][0], ref_info["phase_times"][2]) / N
+    w0 = ocp.pack(X0, U0)
+    margin, limits = task.margin, task.limits
+    rounds, traj, sol = [], None, None
+    for rnd in range(max_rounds + 1):
+        params = ocp.params(task, margin, limits, h_ref)
+        lbx, ubx = ocp.bounds(task, limits, tilt=tilt, roll=roll, ramp_max=h_ref)
+        sol = ocp.solve(params, lbx, ubx, w0)
+        rounds.append({"start": start_name, "tilt": tilt, "status": sol.return_status, "success": sol.success,
+                       "iterations": sol.iterations, "solve_time": sol.solve_time, "margin": margin})
+        if not np.all(np.isfinite(sol.w)):
+            traj = None
+            break
+        traj = _trajectory_from_solution(task, sol.X, sol.U)
+        if not sol.success or rnd == max_rounds:
+            break
+        m = check_samples(traj.sample_1khz(), task).metrics
+        rho_contact = max(m["max_cop_ratio"], m["max_friction_ratio"]) / (1.0 - task.margin)
+        rho = {
+            "velocity": m["max_speed"] / task.limits.velocity,
+            "angular_velocity": m["max_angular_velocity"] / task.limits.angular_velocity,
+            "angular_acceleration": m["max_angular_acceleration"] / task.limits.angular_acceleration,
+            "angular_jerk": m["max_angular_jerk"] / task.limits.angular_jerk,
+        }
+        if rho_contact <= 1 + TIGHTEN_TARGET and all(r <= 1 + TIGHTEN_TARGET for r in rho.values()):
+            break
+        if rho_contact > 1 + TIGHTEN_TARGET:
+            margin = 1.0 - (1.0 - margin) / rho_contact * (1.0 - 1e-7)
+        changes = {k: getattr(limits, k) / r * (1.0 - 1e-7) for k, r in rho.items() if r > 1 + TIGHTEN_TARGET}
+        if changes:
+            limits = replace(limits, **changes)
+        w0 = sol.w
+    return traj, sol, rounds, margin, limits
+
+
+def plan_optimal(
+    task: Task,
+    *,
+    N: int = DEFAULT_N,
+    interior: int = DEFAULT_INTERIOR,
+    solver: str = "ipopt",
+    warm_start: str = "paper",
+    tilt: bool = True,
+    roll: bool = True,
+    max_rounds: int = MAX_ROUNDS,
+):
+    if solver not in ("ipopt", "fatrop"):
+        raise InvalidInput(f"solver must be ipopt or fatrop, got {solver!r}")
+    if warm_start not in ("paper", "scurve", "cold"):
+        raise InvalidInput(f"warm start must be paper, scurve or cold, got {warm_start!r}")
+    if not (isinstance(N, int) and N >= 2):
+        raise InvalidInput(f"mesh size N must be an integer >= 2, got {N!r}")
+    if not (isinstance(interior, int) and interior >= 0):
+        raise InvalidInput(f"interior points must be an integer >= 0, got {interior!r}")
+    ocp = get_ocp(N, interior, solver)
+    scurve_plan = plan_scurve(task)
+    if task.horizontal_direction is None:
+        return _vertical_line(task, scurve_plan, ocp, solver)
+    ref_name, ref_traj, ref_info = ("scurve",) + scurve_plan if (warm_start == "scurve" or not tilt) else _reference_plan(task)
+    # the fastest analytic plan is the bar a converged optimum must clear
+    bar = min(ref_traj.duration, scurve_plan[0].duration)
+    # starts: the requested one, then (only if its optimum is slower than the bar) the S-curve
+    # with tilting allowed, then the level-tray problem, whose optimum is the exact S-curve
+    starts = [(warm_start if warm_start == "cold" else ref_name, tilt)]
+    if warm_start != "cold":
+        if tilt and ref_name != "scurve":
+            starts.append(("scurve", True))
+        if tilt:
+            starts.append(("scurve", False))
+    all_rounds, best = [], None
+    for start_name, start_tilt in starts:
+        if start_name == "scurve":
+            r_traj, r_info = scurve_plan
+        else:
+            r_traj, r_info = ref_traj, ref_info
+        traj, sol, rounds, margin, limits = _solve_from(task, ocp, start_name, r_traj, r_info, start_tilt, roll, max_rounds)
+        all_rounds += rounds
+        ok = traj is not None and rounds[-1]["success"]
+        if ok and (best is None or traj.duration < best[0].duration):
+            best = (traj, sol, rounds, margin, limits)
+        if best is not None and (warm_start == "cold" or best[0].duration <= bar * (1 + NEVER_SLOWER_TOL)):
+            break
+    if best is None:  # no start converged: keep the last iterate for inspection
+        best = (traj, sol, rounds, margin, limits)
+    traj, sol, rounds, margin, limits = best
+    info = {
+        "solver": solver,
+        "return_status": rounds[-1]["status"] if rounds else "not run",
+        "optimal": bool(rounds and rounds[-1]["success"]),
+        "iterations": sum(r["iterations"] for r in all_rounds),
+        "rounds": all_rounds,
+        "starts": len({(r["start"], r["tilt"]) for r in all_rounds}),
+        "n_variables": ocp.n_variables,
+        "n_constraints": ocp.ng,
+        "mesh_intervals": ocp.K,
+        "build_time": ocp.build_time,
+        "nlp_residuals": sol.residuals if sol is not None else {},
+        "planning_margin": margin,
+        "warm_start": warm_start if warm_start == "cold" else ref_name,
+        "warm_start_duration": None if warm_start == "cold" else ref_traj.duration,
+        "tilt": tilt,
+        "roll": roll,
+        "max_roll_deg": float(np.degrees(np.max(np.abs(sol.X[:, 6])))) if sol is not None else None,
+    }
+    if traj is None:
+        raise Infeasible(f"the solver failed ({info['return_status']}) without a usable iterate")
+    if warm_start != "cold" and info["optimal"] and traj.duration > bar * (1 + NEVER_SLOWER_TOL):
+        info["optimal"] = False
+        info["note"] = (
+            f"converged to a local optimum ({traj.duration:.6f} s) slower than the analytic plan "
+            f"({bar:.6f} s) from every start"
+        )
+    return traj, info
