@@ -52,10 +52,32 @@ def test_plan_json_and_csv(method, delta, tmp_path, capsys):
     assert check_csv(out_csv, task).passed
 
 
+@pytest.mark.parametrize("delta", [[0.5, 0.0, 0.0], [0.2, 0.3, 0.1], [0.0, 0.0, -0.3]])
+def test_optimal_json_and_csv(delta, tmp_path, capsys):
+    out_csv = tmp_path / "opt.csv"
+    code, out, err = run(["plan", "--method", "optimal", "--delta", *map(str, delta), "--json", "--out", str(out_csv)], capsys)
+    assert code == 0, err
+    obj = json.loads(out)
+    assert JSON_KEYS <= obj.keys() and obj["status"] == "optimal"
+    assert obj["max_cop_ratio"] <= 1 + 1e-6
+    assert {"iterations", "n_variables", "return_status", "nlp_residuals"} <= obj["info"].keys()
+    assert check_csv(out_csv, Task(np.array(delta), Cylinder(0.008, 0.2))).passed
+
+
+def test_optimal_options(capsys):
+    code, out, err = run(["plan", "--no-tilt", "--json"], capsys)
+    assert code == 0, err
+    assert json.loads(out)["max_tilt_deg"] == 0.0
+    for args, needle in ((["--mesh", "1"], "mesh"), (["--method", "paper", "--no-tilt"], "optimal"),
+                         (["--solver", "snopt"], "snopt"), (["--warm-start", "hot"], "hot")):
+        code, out, err = run(["plan", *args], capsys)
+        assert code == 2 and needle in err and len(err.strip().splitlines()) == 1
+
+
 def test_default_is_the_paper_experiment_with_summary(capsys, tmp_path):
     code, out, err = run(["plan", "--plot", str(tmp_path / "p.png")], capsys)
     assert code == 0, err
-    assert "duration" in out and "check     passed" in out and "baseline" in out
+    assert "method optimal" in out and "check     passed" in out and "baseline  paper" in out
     assert (tmp_path / "p.png").stat().st_size > 10_000
 
 

@@ -46,10 +46,12 @@ DEFAULT_INTERIOR = 2
 #: 1 kHz acceptance of the planner's own result: ratios above 1 + this trigger a tightened re-solve
 TIGHTEN_TARGET = 1e-6
 MAX_ROUNDS = 5
-#: a converged optimum may exceed the analytic plan it started from by this much relative (the
-#: NLP's own tolerance, 1e-9 on the scaled problem, and its 1e-9 jerk regularization) before it
-#: is reported as a worse local optimum
-NEVER_SLOWER_TOL = 1e-6
+#: a converged optimum may exceed the fastest analytic plan by this much relative before it is
+#: reported as a worse local optimum. The NLP is non-convex and nearly degenerate where the
+#: optimum is bang-bang (which of two adjacent intervals carries a 0.1 ms jerk ramp): its local
+#: optima lie up to ~2e-4 above the exact S-curve where tilting cannot help (measured on the
+#: regression lines). 1e-3 is half of the issue's 0.2 % bar for the level-tray optimum.
+NEVER_SLOWER_TOL = 1e-3
 
 
 def _trajectory_from_solution(task: Task, X: np.ndarray, U: np.ndarray):

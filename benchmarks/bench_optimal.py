@@ -1,0 +1,74 @@
+"""The time-optimal planner: solve times, mesh convergence and the paper's comparisons.
+
+    python benchmarks/bench_optimal.py [--repeats N] [--quick]
+
+1. Solve time of the paper's experiment (0.5 m at +22.5 deg, r = 8 mm): IPOPT warm-started from
+   the paper plan, IPOPT cold, fatrop warm; medians over repeats, ratio against the cold IPOPT
+   solve measured in the same run. "NLP" is the solver's wall time summed over the tightening
+   rounds; "plan" adds the warm-start plan, the 1 kHz checks and the trajectory.
+2. T* against the mesh size N (intervals per acceleration/deceleration phase).
+3. The paper's figures: optimal at r = 4 mm against scurve at r = 3 mm (paper: 47.2 % for its
+   planner), and optimal against scurve at r = 8 mm (paper: up to 25 %).
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import sys
+import time
+
+from toptray import paper_task, plan
+from toptray.ocp import get_ocp
+
+
+def run(task, repeats, **opts):
+    nlp, total, res = [], [], None
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        res = plan(task, "optimal", **opts)
+        total.append(time.perf_counter() - t0)
+        nlp.append(sum(r["solve_time"] for r in res.info["rounds"]))
+    return res, statistics.median(nlp), statistics.median(total)
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--repeats", type=int, default=5)
+    ap.add_argument("--quick", action="store_true", help="fewer repeats and mesh sizes")
+    args = ap.parse_args(argv)
+    reps = 1 if args.quick else args.repeats
+    task = paper_task()
+    for solver in ("ipopt", "fatrop"):  # build once (not timed)
+        get_ocp(15, 2, solver)
+
+    print(f"1. solve time, paper experiment, N = 15 (median of {reps})")
+    rows = [("ipopt cold", dict(warm_start="cold")), ("ipopt warm (paper)", {}), ("fatrop warm (paper)", dict(solver="fatrop"))]
+    cold = None
+    print(f"   {'variant':22s} {'NLP s':>8s} {'plan s':>8s} {'vs cold':>8s} {'iters':>6s} {'vars':>5s}  T* [s]  status")
+    for name, opts in rows:
+        res, t_nlp, t_tot = run(task, reps, **opts)
+        cold = t_nlp if cold is None else cold
+        print(f"   {name:22s} {t_nlp:8.3f} {t_tot:8.3f} {t_nlp / cold:8.2f} {res.info['iterations']:6d} {res.info['n_variables']:5d}  {res.duration:.5f} {res.status.value}")
+
+    print("\n2. mesh convergence (IPOPT, warm)")
+    Ns = (6, 10, 15) if args.quick else (6, 10, 15, 20, 30, 40)
+    for N in Ns:
+        res = plan(task, "optimal", N=N)
+        print(f"   N = {N:3d}: T* = {res.duration:.5f} s  ({res.info['iterations']} iterations, max |CoP|/r {res.check.metrics['max_cop_ratio']:.6f})")
+
+    print("\n3. the paper's comparisons (0.5 m at +22.5 deg, h = 0.2 m)")
+    s3 = plan(paper_task(radius=0.003), "scurve")
+    for r in (0.004,):
+        o = plan(paper_task(radius=r), "optimal")
+        p = plan(paper_task(radius=r), "paper")
+        print(f"   scurve r = 3 mm {s3.duration:.4f} s; paper r = 4 mm {p.duration:.4f} s ({100 * (1 - p.duration / s3.duration):.1f} %); "
+              f"optimal r = 4 mm {o.duration:.4f} s ({100 * (1 - o.duration / s3.duration):.1f} %)   [paper reports 47.2 %]")
+    s8, p8, o8 = (plan(paper_task(), m) for m in ("scurve", "paper", "optimal"))
+    print(f"   r = 8 mm: scurve {s8.duration:.4f} s, paper {p8.duration:.4f} s ({100 * (1 - p8.duration / s8.duration):.1f} %), "
+          f"optimal {o8.duration:.4f} s ({100 * (1 - o8.duration / s8.duration):.1f} %)   [paper: up to 25 %]")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,113 @@
+"""The time-optimal planner: exact S-curve without tilt, never slower than the analytic plans,
+feasible at 1 kHz, tilting only in the line's vertical plane, loud failures."""
+
+import numpy as np
+import pytest
+
+from conftest import LINES, line_task
+from toptray import Status, check_csv, paper_task, plan
+from toptray.model import GRAVITY
+
+ruckig = pytest.importorskip("ruckig")
+
+
+def ruckig_scurve(task):
+    """Reference S-curve from ruckig with the closed-form level-tray limits (physics note)."""
+    th, r, c = task.elevation, task.body.radius, task.body.height / 2
+    a_acc = min(task.limits.acceleration, GRAVITY * r / (c * np.cos(th) - r * np.sin(th)))
+    a_dec = min(task.limits.acceleration, GRAVITY * r / (c * np.cos(th) + r * np.sin(th)))
+    inp = ruckig.InputParameter(1)
+    inp.current_position, inp.target_position = [0.0], [task.distance]
+    inp.max_velocity, inp.max_jerk = [task.limits.velocity], [task.limits.jerk]
+    inp.max_acceleration, inp.min_acceleration = [a_acc], [-a_dec]
+    traj = ruckig.Trajectory(1)
+    ruckig.Ruckig(1).calculate(inp, traj)
+    return traj.duration
+
+
+@pytest.mark.parametrize("name", ["paper", "horizontal", "down30"])
+def test_no_tilt_optimum_is_the_exact_scurve(name):
+    """The issue's bar: within 0.2 % of ruckig. The block mesh can represent the S-curve
+    exactly; the non-convex NLP may end in a neighbouring local optimum (seen: up to 2e-4)."""
+    task = line_task(name)
+    res = plan(task, "optimal", tilt=False)
+    assert res.status is Status.OPTIMAL, res.message
+    ref = ruckig_scurve(task)
+    assert abs(res.duration - ref) / ref < 2e-3
+    assert res.check.metrics["max_tilt_deg"] == 0.0
+
+
+@pytest.mark.parametrize("name", sorted(LINES))
+def test_optimal_never_slower_than_paper_or_scurve_and_feasible_at_1khz(name, tmp_path):
+    task = line_task(name)
+    res = plan(task, "optimal")
+    assert res.status is Status.OPTIMAL, res.message
+    m = res.check.metrics
+    # the planner tightens until the 1 kHz samples satisfy every bound to 1e-6 relative
+    assert m["max_cop_ratio"] <= 1 + 1e-6
+    assert m["max_friction_ratio"] <= 1 + 1e-6
+    assert m["min_normal_force"] > 0
+    best = min(plan(task, "paper").duration, plan(task, "scurve").duration)
+    # NEVER_SLOWER_TOL (1e-3): the reason is stated in toptray.planners.optimal
+    assert res.duration <= best * (1 + 1e-3)
+    path = tmp_path / "opt.csv"
+    res.trajectory.to_csv(path)
+    assert check_csv(path, task).passed
+
+
+@pytest.mark.parametrize("name", ["paper", "horizontal", "up45_sideways", "down30"])
+def test_optimal_faster_than_paper_where_tilting_helps(name):
+    task = line_task(name)
+    assert plan(task, "optimal").duration < 0.99 * plan(task, "paper").duration
+
+
+def test_only_the_lean_in_the_vertical_plane_pays():
+    """The tray may roll about the line's horizontal direction too; the optimum does not."""
+    for name in ("paper", "up45_sideways"):
+        res = plan(line_task(name), "optimal")
+        assert res.info["roll"] is True
+        assert res.info["max_roll_deg"] < 1e-3
+        assert res.trajectory.roll is not None
+        assert np.max(np.abs(res.trajectory.roll.x)) < 1e-5
+
+
+def test_paper_experiment_reductions():
+    """r = 4 mm optimal against r = 3 mm scurve (the paper reports 47.2 % for its planner)."""
+    opt4 = plan(paper_task(radius=0.004), "optimal")
+    s3 = plan(paper_task(radius=0.003), "scurve")
+    assert opt4.ok and s3.ok
+    assert 1 - opt4.duration / s3.duration > 0.3
+
+
+def test_margin_is_respected():
+    res = plan(paper_task(margin=0.1), "optimal")
+    assert res.ok
+    assert res.check.metrics["max_cop_ratio"] <= 0.9 * (1 + 1e-6)
+
+
+def test_solver_failure_is_loud():
+    """Fault injection: an iteration limit of 2 cannot converge; the result must not be OPTIMAL
+    and a plan that fails the check must not be usable."""
+    from toptray import ocp as ocp_mod
+    from toptray.planners import optimal as opt_mod
+
+    build = ocp_mod.TrayOCP(6, 1, "ipopt", (("ipopt.max_iter", 2),))
+    orig = opt_mod.get_ocp
+    opt_mod.get_ocp = lambda N, interior, solver: build
+    try:
+        res = plan(paper_task(), "optimal")
+    finally:
+        opt_mod.get_ocp = orig
+    assert res.status is not Status.OPTIMAL
+    assert "converge" in res.message or "check" in res.message
+    if res.status is Status.FAILED:
+        assert not res.ok
+
+
+@pytest.mark.slow
+def test_fatrop_solves_the_same_problem():
+    res = plan(paper_task(), "optimal", solver="fatrop")
+    assert res.status is Status.OPTIMAL, res.message
+    ipopt = plan(paper_task(), "optimal")
+    # different local solvers of a non-convex NLP: the same optimum to within 2 %
+    assert res.duration == pytest.approx(ipopt.duration, rel=2e-2)
