@@ -24,15 +24,16 @@ this implementation resolves every point as follows.
 3. **Jerk of the translation.** Eq. 2 jumps to g r / (c cos theta - r sin theta) at t = 0; the
    translation takes the largest acceleration below the Eq. 2 limit whose slope stays within
    j_max (a lower envelope, ``a(t) = min_s a_hi(s) + j_max |t - s|``), computed on a grid with
-   nodes at the rotation's switching times and at most 0.5 ms apart; between nodes the
-   acceleration is linear. Within a rotation segment the limit is smooth, so the linear
-   interpolation deviates from it by at most dt^2/8 max|a_hi''| (about 1e-5 m/s^2 for the
-   paper's case), far inside the check's tolerance.
+   nodes at the rotation's switching times and at most 8 ms apart; between nodes the
+   acceleration is linear. Within a rotation segment the limit is smooth; where it is convex
+   the straight line between two nodes could pass above it, so both nodes are lowered by twice
+   the excess measured at the interval's midpoint (which bounds a quadratic's excess). The
+   plans meet |CoP|/r <= 1 + 1e-6 on their 1 kHz samples.
 4. **Free choices.** The paper does not say how phi_rm is chosen, nor what to do when the
    angular acceleration alpha_rm alone tips the object (for the paper's cylinder
    g r m / I_R = 5.9 rad/s^2 < alpha_rm = 9 rad/s^2). Here a phase is built for a set of
-   candidate (alpha, phi_rm) pairs, alpha in {1, 0.6, 0.4, 0.25, 0.15} alpha_rm and phi_rm in
-   eight geometric steps from 0.03 to 1 times phi_cap (the lean beyond which the static limit
+   candidate (alpha, phi_rm) pairs, alpha in {1, 0.6, 0.35, 0.2} alpha_rm and phi_rm in
+   six geometric steps from 0.03 to 1 times phi_cap (the lean beyond which the static limit
    stops growing or reaches a_max), then around the best pair of each phase (alpha x 0.8..1.25,
    phi_rm x 0.7..1.4); candidates whose Eq. 2 interval is empty or negative anywhere are
    dropped (this is how alpha is lowered). A phase to velocity v is the fastest candidate that does not
@@ -59,12 +60,13 @@ from ..piecewise import JerkSegments
 from ..scurve import accel_phase_segments, rest_to_rest, symmetric_rest_to_rest_batch
 from .scurve_planner import level_tray_limits, plan_scurve, trajectory_for
 
-ALPHA_FRACTIONS = (1.0, 0.6, 0.4, 0.25, 0.15)
-TILT_FRACTIONS = tuple(float(x) for x in np.geomspace(1.0, 0.03, 8))
+ALPHA_FRACTIONS = (1.0, 0.6, 0.35, 0.2)
+TILT_FRACTIONS = tuple(float(x) for x in np.geomspace(1.0, 0.03, 6))
 REFINE_ALPHA = (0.8, 1.0, 1.25)
 REFINE_TILT = (0.7, 1.0, 1.4)
 GRID_STEP = 8e-3  # s, largest spacing of the acceleration grid
 PHI_SCAN = np.linspace(0.0, 1.3, 261)  # rad, scan for phi_cap (up to 74 deg)
+V_FRACTIONS = np.geomspace(1e-4, 1.0, 300)  # peak velocities tried, fractions of v_max
 
 
 @dataclass
@@ -151,12 +153,11 @@ def tilt_cap(task: Task, theta: float) -> float:
     return float(PHI_SCAN[int(np.argmax(hi >= best * (1.0 - 1e-9)))])
 
 
-def coarse_candidates(task: Task, thetas) -> list[tuple[int, float, float, float]]:
+def coarse_candidates(task: Task, thetas, caps) -> list[tuple[int, float, float, float]]:
     """(slot, theta, alpha, tilt) for the first search: fractions of alpha_rm and of phi_cap."""
     lim = task.limits
     out = []
-    for slot, theta in enumerate(thetas):
-        cap = tilt_cap(task, theta)
+    for slot, (theta, cap) in enumerate(zip(thetas, caps)):
         if cap <= 0.0:
             continue
         for fa in ALPHA_FRACTIONS:
@@ -165,11 +166,10 @@ def coarse_candidates(task: Task, thetas) -> list[tuple[int, float, float, float
     return out
 
 
-def refined_candidates(task: Task, slot: int, theta: float, best: TiltPhase) -> list[tuple[int, float, float, float]]:
+def refined_candidates(task: Task, slot: int, theta: float, cap: float, best: TiltPhase) -> list[tuple[int, float, float, float]]:
     """Neighbours of the best first-search candidate: alpha and tilt scaled by 0.8..1.25 and
     0.7..1.4 (alpha capped at alpha_rm, tilt at phi_cap)."""
     lim = task.limits
-    cap = tilt_cap(task, theta)
     out = []
     for fa in REFINE_ALPHA:
         for ft in REFINE_TILT:
@@ -256,8 +256,13 @@ def _scurve_phase_time(v, a_lim, j):
 
 def _phase_table(v, cands: list[TiltPhase], a_level: float, j: float):
     """(time, index) of the fastest phase to each velocity in v; index -1 is the S-curve."""
-    times = [_scurve_phase_time(v, a_level, j)] + [c.time_to(v) for c in cands]
-    times = np.vstack(times)
+    times = _scurve_phase_time(v, a_level, j)[None, :]
+    if cands:
+        vg = np.array([c.v_gain for c in cands])[:, None]
+        dur = np.array([c.duration for c in cands])[:, None]
+        ah = np.array([c.a_hold for c in cands])[:, None]
+        tilt_times = np.where(v >= vg, dur + (v - vg) / ah, np.inf)
+        times = np.vstack([times, tilt_times])
     idx = np.argmin(times, axis=0)
     return times[idx, np.arange(v.size)], idx - 1
 
@@ -272,7 +277,7 @@ def _choose(task: Task, acc, dec, a_acc, a_dec):
     """Peak velocity and candidates minimising p/v + (T_acc + T_dec)/2 with the distance fitting."""
     lim = task.limits
     p, vmax, j = task.distance, lim.velocity, lim.jerk
-    v = vmax * np.geomspace(1e-4, 1.0, 400)
+    v = vmax * V_FRACTIONS
     ta, ia = _phase_table(v, acc, a_acc, j)
     td, id_ = _phase_table(v, dec, a_dec, j)
     dist = 0.5 * v * (ta + td)
@@ -334,14 +339,15 @@ def plan_paper(task: Task):
     theta = task.elevation
     a_acc, a_dec = level_tray_limits(task)
     thetas = [theta, -theta]
-    acc, dec = tilt_phases(task, coarse_candidates(task, thetas), 2)
+    caps = [tilt_cap(task, th) for th in thetas]
+    acc, dec = tilt_phases(task, coarse_candidates(task, thetas, caps), 2)
     total, v, ka, kd = _choose(task, acc, dec, a_acc, a_dec)
     # second search around the chosen candidates
     more = []
     if ka >= 0:
-        more += refined_candidates(task, 0, theta, acc[ka])
+        more += refined_candidates(task, 0, theta, caps[0], acc[ka])
     if kd >= 0:
-        more += refined_candidates(task, 1, -theta, dec[kd])
+        more += refined_candidates(task, 1, -theta, caps[1], dec[kd])
     if more:
         acc2, dec2 = tilt_phases(task, more, 2)
         acc, dec = acc + acc2, dec + dec2
