@@ -2,6 +2,8 @@
 
 import math
 
+from toptray.model import GRAVITY
+
 import numpy as np
 import pytest
 
@@ -27,3 +29,38 @@ def line_task(name, radius=0.008, height=0.2, **kw):
 @pytest.fixture(params=sorted(LINES))
 def any_line(request):
     return request.param
+
+
+def ruckig_duration(p, v, a_acc, a_dec, j):
+    """Duration of ruckig's time-optimal rest-to-rest profile (the independent reference)."""
+    ruckig = pytest.importorskip("ruckig")
+    inp = ruckig.InputParameter(1)
+    inp.current_position, inp.target_position = [0.0], [p]
+    inp.max_velocity, inp.max_jerk = [v], [j]
+    inp.max_acceleration, inp.min_acceleration = [a_acc], [-a_dec]
+    traj = ruckig.Trajectory(1)
+    res = ruckig.Ruckig(1).calculate(inp, traj)
+    assert res in (ruckig.Result.Working, ruckig.Result.Finished)
+    return traj.duration
+
+
+def level_limits_closed_form(task):
+    """a_acc = g r/((h/2) cos th - r sin th), a_dec = g r/((h/2) cos th + r sin th) (physics
+    note), capped by friction mu g / (cos th -+ mu sin th), lift and a_max."""
+    th, r, c, mu, g = task.elevation, task.body.radius, task.body.height / 2, task.body.friction, GRAVITY
+    lam = task.min_normal_fraction
+
+    def lim(den_tip, den_fric, lift):
+        cands = [task.limits.acceleration]
+        if den_tip > 1e-12:
+            cands.append(g * r / den_tip)
+        if den_fric > 1e-12:
+            cands.append(mu * g / den_fric)
+        if lift is not None:
+            cands.append(lift)
+        return min(cands)
+
+    s = math.sin(th)
+    a_acc = lim(c * math.cos(th) - r * s, math.cos(th) - mu * s, (1 - lam) * g / -s if s < -1e-12 else None)
+    a_dec = lim(c * math.cos(th) + r * s, math.cos(th) + mu * s, (1 - lam) * g / s if s > 1e-12 else None)
+    return a_acc, a_dec

@@ -4,25 +4,16 @@ feasible at 1 kHz, tilting only in the line's vertical plane, loud failures."""
 import numpy as np
 import pytest
 
-from conftest import LINES, line_task
+from conftest import LINES, level_limits_closed_form, line_task, ruckig_duration
 from toptray import Status, check_csv, paper_task, plan
-from toptray.model import GRAVITY
 
 ruckig = pytest.importorskip("ruckig")
 
 
 def ruckig_scurve(task):
     """Reference S-curve from ruckig with the closed-form level-tray limits (physics note)."""
-    th, r, c = task.elevation, task.body.radius, task.body.height / 2
-    a_acc = min(task.limits.acceleration, GRAVITY * r / (c * np.cos(th) - r * np.sin(th)))
-    a_dec = min(task.limits.acceleration, GRAVITY * r / (c * np.cos(th) + r * np.sin(th)))
-    inp = ruckig.InputParameter(1)
-    inp.current_position, inp.target_position = [0.0], [task.distance]
-    inp.max_velocity, inp.max_jerk = [task.limits.velocity], [task.limits.jerk]
-    inp.max_acceleration, inp.min_acceleration = [a_acc], [-a_dec]
-    traj = ruckig.Trajectory(1)
-    ruckig.Ruckig(1).calculate(inp, traj)
-    return traj.duration
+    a_acc, a_dec = level_limits_closed_form(task)
+    return ruckig_duration(task.distance, task.limits.velocity, a_acc, a_dec, task.limits.jerk)
 
 
 @pytest.mark.parametrize("name", ["paper", "horizontal", "down30"])

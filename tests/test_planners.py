@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from conftest import LINES, line_task
+from conftest import LINES, level_limits_closed_form, line_task, ruckig_duration
 from toptray import Cylinder, Limits, Status, Task, check_csv, paper_task, plan
 from toptray.model import GRAVITY
 
@@ -34,39 +34,12 @@ def test_plans_pass_the_check_on_every_line(method, any_line, tmp_path):
     assert rep.metrics["max_cop_ratio"] == pytest.approx(m["max_cop_ratio"], abs=1e-3)
 
 
-def level_limits_closed_form(task):
-    """a_acc = g r/((h/2) cos th - r sin th), a_dec = g r/((h/2) cos th + r sin th) (physics
-    note), capped by friction mu g / (cos th -+ mu sin th), lift and a_max."""
-    th, r, c, mu, g = task.elevation, task.body.radius, task.body.height / 2, task.body.friction, GRAVITY
-    lam = task.min_normal_fraction
-
-    def lim(den_tip, den_fric, lift):
-        cands = [task.limits.acceleration]
-        if den_tip > 1e-12:
-            cands.append(g * r / den_tip)
-        if den_fric > 1e-12:
-            cands.append(mu * g / den_fric)
-        if lift is not None:
-            cands.append(lift)
-        return min(cands)
-
-    s = math.sin(th)
-    a_acc = lim(c * math.cos(th) - r * s, math.cos(th) - mu * s, (1 - lam) * g / -s if s < -1e-12 else None)
-    a_dec = lim(c * math.cos(th) + r * s, math.cos(th) + mu * s, (1 - lam) * g / s if s > 1e-12 else None)
-    return a_acc, a_dec
-
-
 def test_scurve_equals_ruckig_with_the_closed_form_limits(any_line):
     task = line_task(any_line)
     a_acc, a_dec = level_limits_closed_form(task)
-    inp = ruckig.InputParameter(1)
-    inp.current_position, inp.target_position = [0.0], [task.distance]
-    inp.max_velocity, inp.max_jerk = [task.limits.velocity], [task.limits.jerk]
-    inp.max_acceleration, inp.min_acceleration = [a_acc], [-a_dec]
-    traj = ruckig.Trajectory(1)
-    ruckig.Ruckig(1).calculate(inp, traj)
-    res = plan(task, "scurve")
-    assert res.duration == pytest.approx(traj.duration, rel=1e-9)
+    ref = ruckig_duration(task.distance, task.limits.velocity, a_acc, a_dec, task.limits.jerk)
+    # both exact: agreement to rounding of the peak-velocity solve (1e-9 leaves a margin)
+    assert plan(task, "scurve").duration == pytest.approx(ref, rel=1e-9)
 
 
 def test_paper_experiment_is_faster_than_scurve():

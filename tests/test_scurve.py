@@ -5,23 +5,10 @@ import math
 import numpy as np
 import pytest
 
+from conftest import ruckig_duration
 from toptray.scurve import rest_to_rest, symmetric_rest_to_rest_batch
 
 ruckig = pytest.importorskip("ruckig")
-
-
-def ruckig_duration(p, v, a_acc, a_dec, j):
-    inp = ruckig.InputParameter(1)
-    inp.current_position = [0.0]
-    inp.target_position = [p]
-    inp.max_velocity = [v]
-    inp.max_acceleration = [a_acc]
-    inp.min_acceleration = [-a_dec]
-    inp.max_jerk = [j]
-    traj = ruckig.Trajectory(1)
-    res = ruckig.Ruckig(1).calculate(inp, traj)
-    assert res in (ruckig.Result.Working, ruckig.Result.Finished)
-    return traj.duration
 
 
 def random_case(rng):
