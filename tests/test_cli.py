@@ -149,3 +149,10 @@ def test_installed_entry_point_runs():
     assert p.returncode == 2 and "Traceback" not in p.stderr
     h = subprocess.run([*cmd, "plan", "--help"], capture_output=True, text=True, timeout=120)
     assert h.returncode == 0 and "--delta" in h.stdout and "exit codes" in h.stdout.lower()
+
+
+def test_api_rejects_unknown_options():
+    from toptray import InvalidInput, paper_task, plan
+
+    with pytest.raises(InvalidInput, match="N"):
+        plan(paper_task(), "paper", N=3)

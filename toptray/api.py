@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import inspect
 import time
 
 import numpy as np
@@ -35,16 +36,16 @@ def plan(task: Task, method: str = "optimal", **options) -> PlanResult:
     """
     if method not in PLANNERS:
         raise InvalidInput(f"unknown method {method!r} (choose from {', '.join(PLANNERS)})")
+    accepted = set(inspect.signature(PLANNERS[method]).parameters) - {"task"}
+    unknown = sorted(set(options) - accepted)
+    if unknown:
+        raise InvalidInput(f"unknown option(s) {', '.join(unknown)} for method {method!r}")
     t0 = time.perf_counter()
     try:
         with np.errstate(all="ignore"):
             traj, info = PLANNERS[method](task, **options)
     except Infeasible as exc:
         return PlanResult(method, Status.INFEASIBLE, None, time.perf_counter() - t0, str(exc))
-    except TypeError as exc:
-        if options:
-            raise InvalidInput(f"bad option for method {method!r}: {exc}") from None
-        raise
     solve_time = time.perf_counter() - t0
     report = check_samples(traj.sample_1khz(), task)
     optimizer = "optimal" in info
