@@ -1,7 +1,6 @@
 """The independent check must fail plans that are not feasible."""
 
 import numpy as np
-import pytest
 
 from conftest import line_task
 from toptray import Cylinder, Limits, Task, check_samples, plan

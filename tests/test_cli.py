@@ -1,7 +1,6 @@
 """The CLI contract: flags, JSON keys, CSV layout, exit codes, no partial files."""
 
 import json
-import math
 import os
 import subprocess
 import sys
@@ -10,7 +9,7 @@ import numpy as np
 import pytest
 
 from toptray import check_csv, cli
-from toptray.model import PAPER_DELTA, Cylinder, Task
+from toptray.model import Cylinder, Task
 
 JSON_KEYS = {"method", "duration", "solve_time", "max_cop_ratio", "min_normal_force", "max_friction_ratio", "max_tilt_deg"}
 

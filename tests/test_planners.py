@@ -1,6 +1,5 @@
 """The analytic planners on the regression lines: checked plans, closed-form baselines."""
 
-import math
 
 import numpy as np
 import pytest

@@ -27,8 +27,6 @@ round, the NLP's per-constraint residuals at the nodes, the tightened margin and
 
 from __future__ import annotations
 
-import math
-import time
 from dataclasses import replace
 
 import numpy as np
