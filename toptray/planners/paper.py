@@ -32,8 +32,8 @@ this implementation resolves every point as follows.
 4. **Free choices.** The paper does not say how phi_rm is chosen, nor what to do when the
    angular acceleration alpha_rm alone tips the object (for the paper's cylinder
    g r m / I_R = 5.9 rad/s^2 < alpha_rm = 9 rad/s^2). Here a phase is built for a set of
-   candidate (alpha, phi_rm) pairs, alpha in {1, 0.6, 0.35, 0.2} alpha_rm and phi_rm in
-   six geometric steps from 0.03 to 1 times phi_cap (the lean beyond which the static limit
+   candidate (alpha, phi_rm) pairs, alpha in {1, 0.6, 0.4, 0.25, 0.15} alpha_rm and phi_rm in
+   eight geometric steps from 0.03 to 1 times phi_cap (the lean beyond which the static limit
    stops growing or reaches a_max), then around the best pair of each phase (alpha x 0.8..1.25,
    phi_rm x 0.7..1.4); candidates whose Eq. 2 interval is empty or negative anywhere are
    dropped (this is how alpha is lowered). A phase to velocity v is the fastest candidate that does not
@@ -60,8 +60,8 @@ from ..piecewise import JerkSegments
 from ..scurve import accel_phase_segments, rest_to_rest, symmetric_rest_to_rest_batch
 from .scurve_planner import level_tray_limits, plan_scurve, trajectory_for
 
-ALPHA_FRACTIONS = (1.0, 0.6, 0.35, 0.2)
-TILT_FRACTIONS = tuple(float(x) for x in np.geomspace(1.0, 0.03, 6))
+ALPHA_FRACTIONS = (1.0, 0.6, 0.4, 0.25, 0.15)
+TILT_FRACTIONS = tuple(float(x) for x in np.geomspace(1.0, 0.03, 8))
 REFINE_ALPHA = (0.8, 1.0, 1.25)
 REFINE_TILT = (0.7, 1.0, 1.4)
 GRID_STEP = 8e-3  # s, largest spacing of the acceleration grid
