@@ -153,7 +153,7 @@ def _json_safe(x):
     return x
 
 
-def _summary(task: Task, result, baselines) -> str:
+def _summary(task: Task, result, baselines, n_samples: int) -> str:
     m = result.check.metrics
     d = task.delta
     lines = [
@@ -181,7 +181,7 @@ def _summary(task: Task, result, baselines) -> str:
     if note:
         lines.append(f"  note      {note}")
     lines.append(
-        f"  check     {result.check.summary()} on {result.trajectory.sample_1khz().t.size} samples at 1 kHz: "
+        f"  check     {result.check.summary()} on {n_samples} samples at 1 kHz: "
         f"max |CoP|/r {m['max_cop_ratio']:.6f}, min normal force {m['min_normal_force']:.4g} N, "
         f"max friction ratio {m['max_friction_ratio']:.4f}"
     )
@@ -221,7 +221,7 @@ def _cmd_plan(args) -> int:
         print(json.dumps(_json_safe(result.summary_dict())))
     else:
         baselines = [plan(task, m) for m in ("scurve", "paper") if m != args.method]
-        print(_summary(task, result, baselines))
+        print(_summary(task, result, baselines, samples.t.size))
     return EXIT_OK
 
 
