@@ -4,6 +4,7 @@ import csv
 import json
 
 from toptray import cli
+from toptray.bench import ResultTable
 
 
 def rows(path):
@@ -15,7 +16,8 @@ def test_quick_bench_writes_tables_figures_meta_and_resumes(tmp_path, capsys):
     out = tmp_path / "res"
     assert cli.main(["bench", "--quick", "--out", str(out)]) == 0
     capsys.readouterr()
-    for name in ("efficiency_map.csv", "experiment.csv", "meta.json", "efficiency_map_optimal.png", "efficiency_map_paper.png"):
+    for name in ("efficiency_map.csv", "experiment.csv", "meta.json", "efficiency_map_optimal.png", "efficiency_map_paper.png",
+                 "sensitivity.csv", "sensitivity.png", "solver.csv", "solver.png", "robot_map.csv", "efficiency_map_robot.png"):
         assert (out / name).is_file(), name
     emap = rows(out / "efficiency_map.csv")
     assert len(emap) == 4
@@ -25,6 +27,19 @@ def test_quick_bench_writes_tables_figures_meta_and_resumes(tmp_path, capsys):
     exp = {r["case"]: r for r in rows(out / "experiment.csv")}
     assert exp["r8_paper-as-printed"]["check"] == "False"  # Eq. 2 as printed is not feasible
     assert exp["r8_optimal"]["check"] == "True"
+    # sensitivity: a looser limit never makes the optimum slower; the ratio column is against cold IPOPT
+    sens = {(r["parameter"], float(r["value"])): r for r in rows(out / "sensitivity.csv")}
+    for p in ("velocity", "acceleration"):
+        assert float(sens[(p, 2.0)]["optimal_duration"]) <= float(sens[(p, 0.5)]["optimal_duration"]) * (1 + 1e-3)
+    assert "tipping" in sens[("slenderness", 0.008)]["optimal_binds"]
+    solver = {(r["solver"], r["start"]): r for r in rows(out / "solver.csv")}
+    assert float(solver[("ipopt", "cold")]["ratio_vs_cold"]) == 1.0
+    assert solver[("ipopt", "paper")]["check"] == "True"
+    # robot map: the joint-space plan passes both checks; it can only add constraints, so it is
+    # never faster than the tray-level optimum beyond the 0.5 % mesh effect of test_robot_plan
+    (robot,) = rows(out / "robot_map.csv")
+    assert robot["robot_check"] == "True"
+    assert float(robot["robot_over_tray_pct"]) >= -0.5
     # an interrupted run: drop the last finished case, run again: only it is redone
     lines = (out / "efficiency_map.csv").read_text().splitlines(keepends=True)
     (out / "efficiency_map.csv").write_text("".join(lines[:-1]))
@@ -33,3 +48,14 @@ def test_quick_bench_writes_tables_figures_meta_and_resumes(tmp_path, capsys):
     assert len(again) == 4 and len({(r["dx"], r["dz"]) for r in again}) == 4
     assert again[:3] == emap[:3]  # finished cases kept as they were
     assert len(json.loads((out / "meta.json").read_text())["runs"]) == 2
+
+
+def test_result_table_drops_a_partial_last_line(tmp_path):
+    """A run killed mid-write leaves an unterminated line: it is not a finished case."""
+    table = ResultTable(str(tmp_path / "t.csv"), ["a", "b"], ["a"])
+    table.append({"a": 1, "b": 2.5})
+    with open(table.path, "a") as f:
+        f.write("2,3")  # no newline: the write was interrupted
+    assert table.done() == {("1",)}
+    table.append({"a": 2, "b": 4.0})
+    assert [r["b"] for r in table.rows()] == ["2.5", "4"]

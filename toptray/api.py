@@ -15,6 +15,7 @@ from .planners.paper import plan_paper
 from .planners.scurve_planner import plan_scurve
 from .result import PlanResult, Status
 
+
 def plan_paper_as_printed(task: Task):
     """The paper's planner with Eq. 2 as printed (benchmarks only; not a CLI method)."""
     return plan_paper(task, eq2_as_printed=True)

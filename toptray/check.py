@@ -198,6 +198,37 @@ def excess_ratios(metrics: dict, task: Task) -> tuple[float, dict]:
     return contact, limits
 
 
+#: A bound counts as binding when the 1 kHz worst value reaches this fraction of it: the
+#: optimum holds an active bound exactly at its nodes, so the samples reach it to rounding.
+BINDING_FRACTION = 0.999
+#: The same for the joint check, whose velocities and accelerations are finite differences
+#: with errors up to 0.5 % of a limit next to a jerk switch (see toptray.robot.check).
+JOINT_BINDING_FRACTION = 0.99
+
+
+def binding_constraints(metrics: dict, task: Task) -> list[str]:
+    """Names of the constraints a plan holds at their bound, from its check metrics: "tipping"
+    (|s| = (1-F) r), "sliding", the Cartesian limits (Limits field names) and, for robot plans,
+    "joint <quantity> (q<i>,...)" and "joint position"."""
+    contact, limits = excess_ratios(metrics, task)
+    rho = 1.0 - task.margin
+    names = []
+    if metrics["max_cop_ratio"] / rho >= BINDING_FRACTION:
+        names.append("tipping")
+    if metrics["max_friction_ratio"] / rho >= BINDING_FRACTION:
+        names.append("sliding")
+    names += [k for k, r in limits.items() if r >= BINDING_FRACTION]
+    for k in ("velocity", "acceleration", "jerk", "torque", "torque_rate"):
+        ratios = metrics.get(f"max_joint_{k}_ratio")
+        if ratios is not None:
+            joints = [str(j + 1) for j, x in enumerate(ratios) if x >= JOINT_BINDING_FRACTION]
+            if joints:
+                names.append(f"joint {k.replace('_', ' ')} (q{',q'.join(joints)})")
+    if metrics.get("min_joint_limit_distance", np.inf) < 1e-3:  # rad: within 1 mrad of a stop
+        names.append("joint position")
+    return names
+
+
 def read_csv(path) -> dict:
     """Columns of an exported trajectory CSV as float arrays keyed by header name."""
     with open(path, newline="") as f:

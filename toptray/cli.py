@@ -15,6 +15,7 @@ import sys
 
 import numpy as np
 
+from .bench import SUITES as BENCH_SUITES
 from .errors import InvalidInput, ToptrayError
 from .model import DEFAULT_FRICTION, PAPER_DELTA, Cylinder, Limits, Task
 
@@ -148,7 +149,7 @@ def build_parser() -> argparse.ArgumentParser:
                         "the tables are skipped, so an interrupted run resumes.")
     pb.add_argument("--quick", action="store_true", help="small grids (CI: under two minutes)")
     pb.add_argument("--out", default="results", metavar="DIR", help="results folder (default: results)")
-    pb.add_argument("--suite", action="append", choices=["efficiency_map", "experiment"], default=None,
+    pb.add_argument("--suite", action="append", choices=list(BENCH_SUITES), default=None,
                     help="run only this suite (repeatable; default: all)")
     ps = sub.add_parser("sweep", help="plan many tasks (CSV or grid spec) over a process pool, resumable",
                         description="Plan every task of --tasks FILE.csv (columns dx,dy,dz[,radius,height,mass,friction,"

@@ -49,6 +49,7 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
+from .deadline import DeadlineExceeded, call_with_deadline
 from .model import Cylinder, Task
 from .physics import contact_state
 
@@ -138,18 +139,37 @@ def solver_variant(name: str, nlp: dict, opts: dict, extra: dict):
     return ca.nlpsol(name, "ipopt", nlp, merged)
 
 
-def scaled_solve(solver, w0, lbx, ubx, sc, params, lbg, ubg, lam=None):
+#: Wall-clock deadline of one fatrop solve [s], enforced by :mod:`toptray.deadline`:
+#: healthy solves of the tray-level NLP took at most 7.3 s (N = 6, 2500 iterations); fatrop
+#: can stall inside an iteration, where its own max_iter never triggers.
+FATROP_DEADLINE = 60.0
+
+
+def scaled_solve(solver, w0, lbx, ubx, sc, params, lbg, ubg, lam=None, deadline=None):
     """Call ``solver`` on the scaled variables (physical = scaled * ``sc``) from the physical
-    guess ``w0`` clipped to its bounds; ``lam`` = (lam_x, lam_g) of a previous solve, if any.
+    guess ``w0`` clipped to its bounds; ``lam`` = (lam_x, lam_g) of a previous solve, if any;
+    ``deadline`` [s]: run in a forked child and give up after that long (a NaN solution with
+    return status "deadline exceeded" or "solver crashed: ...").
     Returns (physical w, g, lam_x, lam_g, objective, solver stats, wall time [s])."""
     args = dict(x0=np.clip(w0, lbx, ubx) / sc, p=params, lbx=lbx / sc, ubx=ubx / sc, lbg=lbg, ubg=ubg)
     if lam is not None:
         args.update(lam_x0=lam[0], lam_g0=lam[1])
+
+    def call():
+        sol = solver(**args)
+        return ({k: np.array(sol[k]).ravel() for k in ("x", "g", "lam_x", "lam_g")}, float(sol["f"]),
+                dict(solver.stats()))
+
     t0 = time.perf_counter()
-    sol = solver(**args)
+    try:
+        out, f, stats = call() if deadline is None else call_with_deadline(call, deadline)
+    except (DeadlineExceeded, RuntimeError) as exc:
+        status = "deadline exceeded" if isinstance(exc, DeadlineExceeded) else f"solver crashed: {exc}"
+        nan = np.full(w0.size, np.nan)
+        out = {"x": nan, "g": np.full(lbg.size, np.nan), "lam_x": nan, "lam_g": np.full(lbg.size, np.nan)}
+        f, stats = np.nan, {"success": False, "return_status": status, "iter_count": -1}
     wall = time.perf_counter() - t0
-    return (np.array(sol["x"]).ravel() * sc, np.array(sol["g"]).ravel(), np.array(sol["lam_x"]).ravel(),
-            np.array(sol["lam_g"]).ravel(), float(sol["f"]), solver.stats(), wall)
+    return out["x"] * sc, out["g"], out["lam_x"], out["lam_g"], f, stats, wall
 
 
 @dataclass
@@ -368,7 +388,8 @@ class TrayOCP:
         sc = self.scale_vector(params)
         warm = lam_x0 is not None and lam_g0 is not None
         w, g, lam_x, lam_g, f, stats, wall = scaled_solve(self.warm_solver if warm else self.solver, w0, lbx, ubx, sc, params,
-                                                       lbg, ubg, (lam_x0, lam_g0) if warm else None)
+                                                       lbg, ubg, (lam_x0, lam_g0) if warm else None,
+                                                       FATROP_DEADLINE if self.solver_name == "fatrop" else None)
         X, U = w[self._xi], w[self._ui]
         path = g[self._path_rows].reshape(self.K, self.interior + 1, NPATH)
         residuals = {"dynamics_scaled": float(np.max(np.abs(g[self._gap_rows])))}

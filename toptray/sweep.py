@@ -17,7 +17,7 @@ from concurrent.futures import ProcessPoolExecutor, as_completed
 
 import numpy as np
 
-from .bench import ResultTable, progress
+from .bench.table import ResultTable, fmt, progress
 from .errors import InvalidInput
 
 TASK_KEYS = ("dx", "dy", "dz", "radius", "height", "mass", "friction", "margin")
@@ -81,9 +81,7 @@ def read_tasks(path: str) -> list[dict]:
 
 
 def _key(task: dict, method: str) -> tuple:
-    from .bench import _fmt
-
-    return (*(_fmt(task[k]) for k in TASK_KEYS), method)
+    return (*(fmt(task[k]) for k in TASK_KEYS), method)
 
 
 def plan_one(task: dict, method: str) -> dict:

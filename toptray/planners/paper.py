@@ -55,8 +55,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..model import GRAVITY, Task
-from ..planar import acceleration_bounds
 from ..piecewise import JerkSegments
+from ..planar import acceleration_bounds
 from ..scurve import accel_phase_segments, rest_to_rest, symmetric_rest_to_rest_batch
 from .scurve_planner import level_tray_limits, plan_scurve, trajectory_for
 

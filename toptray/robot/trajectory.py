@@ -18,7 +18,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..piecewise import JerkSegments
-from ..trajectory import CSV_COLUMNS, Samples, atomic_write, samples_table, sample_times
+from ..trajectory import CSV_COLUMNS, Samples, atomic_write, sample_times, samples_table
 
 JOINT_COLUMNS = [f"q{i}" for i in range(1, 8)] + [f"tau{i}" for i in range(1, 8)]
 ROBOT_CSV_COLUMNS = CSV_COLUMNS + JOINT_COLUMNS
