@@ -4,7 +4,7 @@ The paper's experiment (0.5 m at +22.5 deg, r = 8 mm, h = 0.2 m, mu = 0.5, the p
 with one quantity changed at a time:
 
 * ``slenderness``: h / r with h = 0.2 m and r from 4 to 40 mm (h / r = 50 ... 5);
-* ``friction``: mu from 0.1 to 1;
+* ``friction``: mu from 0.05 to 1;
 * ``<limit>``: each of the six Cartesian limits scaled by 1/4 ... 4.
 
 Each case gives T for ``scurve``, ``paper`` and ``optimal``, the reductions against ``scurve``
@@ -33,7 +33,7 @@ def sensitivity_cases(quick: bool) -> list[dict]:
     if quick:
         radii, frictions, scales, limits = (0.008, 0.02), (0.2, 0.5), (0.5, 2.0), ("velocity", "acceleration")
     else:
-        radii, frictions, scales, limits = (0.004, 0.006, 0.008, 0.012, 0.02, 0.04), (0.1, 0.2, 0.3, 0.5, 0.7, 1.0), \
+        radii, frictions, scales, limits = (0.004, 0.006, 0.008, 0.012, 0.02, 0.04), (0.05, 0.1, 0.2, 0.3, 0.5, 1.0), \
             (0.25, 0.5, 1.0, 2.0, 4.0), LIMIT_NAMES
     cases = [{"parameter": "slenderness", "value": r} for r in radii]
     cases += [{"parameter": "friction", "value": mu} for mu in frictions]
