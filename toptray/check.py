@@ -233,7 +233,13 @@ def read_csv(path) -> dict:
     """Columns of an exported trajectory CSV as float arrays keyed by header name."""
     with open(path, newline="") as f:
         header = next(csv.reader(f))
-    data = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # an empty file is reported below, not warned about
+        data = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
+    if data.shape[0] < 2 or data.shape[1] != len(header):
+        raise ValueError(f"{data.shape[0]} data rows of {data.shape[1]} columns under a header of {len(header)}")
     return {name: data[:, i] for i, name in enumerate(header)}
 
 
