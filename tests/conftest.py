@@ -64,3 +64,17 @@ def level_limits_closed_form(task):
     a_acc = lim(c * math.cos(th) - r * s, math.cos(th) - mu * s, (1 - lam) * g / -s if s < -1e-12 else None)
     a_dec = lim(c * math.cos(th) + r * s, math.cos(th) + mu * s, (1 - lam) * g / s if s > 1e-12 else None)
     return a_acc, a_dec
+
+
+def pytest_terminal_summary(terminalreporter):
+    """The property suite's outcome breakdown (tests/test_properties.py), if it ran."""
+    import sys
+
+    mod = sys.modules.get("test_properties") or sys.modules.get("tests.test_properties")
+    if mod is None or not mod.OUTCOMES:
+        return
+    terminalreporter.section(f"property outcomes (profile {mod.PROFILE})")
+    for key, n in sorted(mod.OUTCOMES.items()):
+        terminalreporter.write_line(f"{n:6d}  {key}")
+    for task, method, message in mod.FAILURES[:10]:
+        terminalreporter.write_line(f"  {method}: {task}: {message[:200]}")

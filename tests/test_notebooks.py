@@ -4,7 +4,6 @@ The notebooks assert their own claims (closed forms, the sign of Eq. 2, checks p
 verdicts), so a notebook whose story stops being true fails here. Outputs are not written back.
 """
 
-import os
 import pathlib
 
 import pytest

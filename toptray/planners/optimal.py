@@ -52,16 +52,28 @@ MAX_ROUNDS = 5
 NEVER_SLOWER_TOL = 1e-3
 
 
+def exactly_at_rest(h: np.ndarray, jerk: np.ndarray, x_end: float) -> np.ndarray:
+    """The jerks ``jerk + dj`` nearest to ``jerk`` (least-norm dj) whose chain, integrated from
+    rest over the intervals ``h``, ends exactly at (x_end, 0, 0).
+
+    The solver meets the collocation defects only to its tolerance, so the exact integration
+    of its jerks ends a little off the rest state (measured up to 3e-6 in velocity, rad or rad/s
+    on slender objects with long plans, where the check's rest tolerance is 1e-6). The end
+    state is linear in the jerks, x_f = sum_k j_k (h_k^3/6 + h_k^2 R_k/2 + h_k R_k^2/2),
+    v_f = sum_k j_k (h_k^2/2 + h_k R_k), a_f = sum_k j_k h_k (R_k: the time left after interval
+    k), so three linear conditions fix it; dj is of the order of the residual divided by T^3."""
+    rem = np.cumsum(h[::-1])[::-1] - h
+    A = np.vstack([h**3 / 6 + h**2 * rem / 2 + h * rem**2 / 2, h**2 / 2 + h * rem, h])
+    end = JerkSegments.from_jerks(h, jerk)
+    err = np.array([x_end - end.x[-1], -end.v[-1], -end.a[-1]])
+    return jerk + np.linalg.lstsq(A, err, rcond=None)[0]
+
+
 def _trajectory_from_solution(task: Task, X: np.ndarray, U: np.ndarray):
     h = np.maximum(X[:-1, NX], 0.0)
-    progress = JerkSegments.from_jerks(h, U[:, 0])
-    # remove the solver's dynamics residual from the end point: scale the progress so that it
-    # ends exactly at the distance (a relative change of the order of the NLP tolerance)
-    if progress.x[-1] > 0:
-        f = task.distance / progress.x[-1]
-        progress = JerkSegments(progress.breaks, progress.jerk * f, progress.x * f, progress.v * f, progress.a * f)
-    lean = JerkSegments.from_jerks(h, U[:, 1])
-    roll = JerkSegments.from_jerks(h, U[:, 2])
+    progress = JerkSegments.from_jerks(h, exactly_at_rest(h, U[:, 0], task.distance))
+    lean = JerkSegments.from_jerks(h, exactly_at_rest(h, U[:, 1], 0.0))
+    roll = JerkSegments.from_jerks(h, exactly_at_rest(h, U[:, 2], 0.0))
     traj = trajectory_for(task, progress, lean)
     traj.roll = roll
     return traj
