@@ -300,12 +300,7 @@ def _cmd_plan(args) -> int:
             print(f"toptray: the plan passed the check but the object {rep.verdict} in the MuJoCo replay "
                   f"(max tilt {rep.max_tilt_deg:.2f} deg, slip {rep.max_slip * 1e3:.2f} mm)", file=sys.stderr)
             return EXIT_INFEASIBLE
-    if args.out:
-        result.trajectory.to_csv(args.out, samples)
-    if args.plot:
-        from .plot import plot_result
-
-        plot_result(result, task, args.plot)
+    _write_outputs(args, result, task, samples)
     if args.json:
         out = result.summary_dict()
         if args.verify:
@@ -317,6 +312,28 @@ def _cmd_plan(args) -> int:
         baselines = [plan(task, m) for m in ("scurve", "paper") if m != args.method]
         print(_summary(task, result, baselines, samples.t.size))
     return EXIT_OK
+
+
+def _write_outputs(args, result, task: Task, samples) -> None:
+    """--out then --plot, each atomically; if a later one fails, the earlier ones of this
+    command are removed again, so a failed command leaves no result behind."""
+    written = []
+    try:
+        if args.out:
+            result.trajectory.to_csv(args.out, samples)
+            written.append(args.out)
+        if args.plot:
+            from .plot import plot_result
+
+            plot_result(result, task, args.plot)
+            written.append(args.plot)
+    except BaseException:
+        for path in written:
+            try:
+                os.unlink(path)
+            except OSError:
+                pass
+        raise
 
 
 def _check_robot_csv(args, task: Task):

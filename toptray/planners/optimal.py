@@ -144,7 +144,10 @@ def _solve_from(task, ocp, start_name, ref_traj, ref_info, tilt, roll, max_round
         traj = _trajectory_from_solution(task, sol.X, sol.U)
         if not sol.success or rnd == max_rounds:
             break
-        rho_contact, rho = excess_ratios(check_samples(traj.sample_1khz(), task).metrics, task)
+        report = check_samples(traj.sample_1khz(), task)
+        if not report.metrics:  # non-finite samples: nothing to tighten by; the final check says so
+            break
+        rho_contact, rho = excess_ratios(report.metrics, task)
         # acceleration and jerk are exact bounds of the NLP (linear and constant on an interval)
         rho = {k: v for k, v in rho.items() if k not in ("acceleration", "jerk")}
         if rho_contact <= 1 + TIGHTEN_TARGET and all(r <= 1 + TIGHTEN_TARGET for r in rho.values()):

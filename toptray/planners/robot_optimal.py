@@ -241,7 +241,10 @@ def plan_robot(task: Task, *, robot="panda", start_q=None, tray_offset: float = 
         if not sol["success"] or rnd == max_rounds:
             break
         smp = traj.sample_1khz()
-        rho_contact, rho = excess_ratios(check_samples(smp, task, position_tol=LINE_TOL).metrics, task)
+        report = check_samples(smp, task, position_tol=LINE_TOL)
+        if not report.metrics:  # non-finite samples: nothing to tighten by; the final check says so
+            break
+        rho_contact, rho = excess_ratios(report.metrics, task)
         rho_tau = float(np.max(np.abs(smp.tau) / rob.limits.torque))
         rho_dq = float(np.max(np.abs(smp.dq) / rob.limits.velocity))
         # joint positions between the constraint points: shrink the range by twice the overshoot

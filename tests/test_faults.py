@@ -1,0 +1,125 @@
+"""Fault injection: solver failures, NaN from a stage, interrupted runs, full disks.
+
+Each fault must end in a typed failure (status FAILED / INFEASIBLE, exit 3) or a clear input /
+output error (exit 2) — never a plan presented as a result, never a partial file left where a
+result would be, never a lost finished row of a resumable table.
+"""
+
+import csv
+import errno
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+from toptray import Status, cli, paper_task, plan
+from toptray.trajectory import Trajectory
+
+
+def _nan_solve(*args, **kwargs):
+    """A solver that claims success and returns NaN (a broken stage, a lying plugin)."""
+    w0 = args[1]
+    lbg = args[6]
+    nan = np.full(w0.size, np.nan)
+    return nan, np.full(lbg.size, np.nan), nan, np.full(lbg.size, np.nan), np.nan, \
+        {"success": True, "return_status": "Solve_Succeeded", "iter_count": 1}, 0.0
+
+
+def test_nan_from_the_nlp_is_a_failed_plan(monkeypatch, capsys, tmp_path):
+    import toptray.ocp as ocp
+
+    monkeypatch.setattr(ocp, "scaled_solve", _nan_solve)
+    res = plan(paper_task(), "optimal")
+    assert not res.ok and res.status in (Status.FAILED, Status.INFEASIBLE) and res.message
+    out = tmp_path / "p.csv"
+    assert cli.main(["plan", "--out", str(out)]) == 3
+    assert not out.exists() and os.listdir(tmp_path) == []
+    assert capsys.readouterr().err.count("\n") == 1
+
+
+@pytest.mark.parametrize("method", ["scurve", "paper", "optimal"])
+def test_nan_in_the_samples_fails_the_independent_check(method, monkeypatch):
+    orig = Trajectory.sample_1khz
+
+    def poisoned(self, *a, **k):
+        smp = orig(self, *a, **k)
+        smp.acceleration[len(smp.t) // 2, 0] = np.nan
+        return smp
+
+    monkeypatch.setattr(Trajectory, "sample_1khz", poisoned)
+    res = plan(paper_task(), method)
+    assert not res.ok and res.status is Status.FAILED
+    assert "non-finite" in res.message or "check" in res.message
+
+
+def test_nan_warm_start_is_survived_or_explained(monkeypatch):
+    """The paper plan (the warm start) returns NaN progress: the optimizer must either recover
+    (from its S-curve fallback start) with a verified plan or fail loudly."""
+    import toptray.planners.optimal as opt
+
+    def nan_paper(task):
+        traj, info = opt.plan_scurve(task)
+        traj.progress.x[:] = np.nan
+        return traj, {**info, "phase_times": (np.nan, np.nan, np.nan)}
+
+    monkeypatch.setattr(opt, "plan_paper", nan_paper)
+    res = plan(paper_task(), "optimal")
+    assert (res.ok and res.check.passed) or (res.status in (Status.FAILED, Status.INFEASIBLE) and res.message)
+
+
+def test_full_disk_leaves_no_file(monkeypatch, capsys, tmp_path):
+    """ENOSPC half-way through the CSV: exit 2, a one-line error, nothing at --out or beside it."""
+    real = np.savetxt
+
+    def full(f, table, **kw):
+        real(f, table[:10], **kw)
+        raise OSError(errno.ENOSPC, "No space left on device")
+
+    monkeypatch.setattr(np, "savetxt", full)
+    out = tmp_path / "plan.csv"
+    assert cli.main(["plan", "--method", "scurve", "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert "No space left" in err and err.count("\n") == 1
+    assert os.listdir(tmp_path) == []
+
+
+def test_failed_plot_removes_the_csv_of_the_same_command(monkeypatch, capsys, tmp_path):
+    import toptray.plot as plot
+
+    def broken(*a, **k):
+        raise OSError(errno.ENOSPC, "No space left on device")
+
+    monkeypatch.setattr(plot, "plot_result", broken)
+    out, png = tmp_path / "p.csv", tmp_path / "p.png"
+    assert cli.main(["plan", "--method", "scurve", "--out", str(out), "--plot", str(png)]) == 2
+    capsys.readouterr()
+    assert os.listdir(tmp_path) == []
+
+
+def _rows(path):
+    with open(path, newline="") as f:
+        return list(csv.DictReader(f))
+
+
+def test_killed_sweep_resumes_without_losing_or_repeating_a_row(tmp_path):
+    """A real kill (SIGKILL) of a running sweep: the finished rows stay as they were, the
+    resumed run does only the rest, every task ends up exactly once."""
+    out = tmp_path / "s.csv"
+    argv = [sys.executable, "-m", "toptray.cli", "sweep", "--grid", "dx=0.2:0.6:5,radius=0.008", "--method", "optimal",
+            "--out", str(out), "--jobs", "1"]
+    p = subprocess.Popen(argv, cwd=tmp_path, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline and (not out.exists() or len(_rows(out)) < 2):
+        time.sleep(0.05)
+    p.send_signal(signal.SIGKILL)
+    p.wait()
+    before = _rows(out)
+    assert 2 <= len(before) < 5, "the kill should land mid-sweep"
+    assert subprocess.run(argv, cwd=tmp_path, capture_output=True, timeout=300).returncode == 0
+    after = _rows(out)
+    assert len(after) == 5 and len({r["dx"] for r in after}) == 5
+    assert after[: len(before)] == before
