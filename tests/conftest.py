@@ -66,15 +66,28 @@ def level_limits_closed_form(task):
     return a_acc, a_dec
 
 
-def pytest_terminal_summary(terminalreporter):
-    """The property suite's outcome breakdown (tests/test_properties.py), if it ran."""
-    import sys
+_PROPERTY_OUTCOMES: dict = {}
+_PROPERTY_PROFILE: list = []
 
-    mod = sys.modules.get("test_properties") or sys.modules.get("tests.test_properties")
-    if mod is None or not mod.OUTCOMES:
+
+def pytest_runtest_logreport(report):
+    """Collect the property suite's outcome counts (tests/test_properties.py) from the test
+    reports, which pytest-xdist forwards from its workers."""
+    if report.when != "teardown":
         return
-    terminalreporter.section(f"property outcomes (profile {mod.PROFILE})")
-    for key, n in sorted(mod.OUTCOMES.items()):
+    for name, value in report.user_properties:
+        if name == "property_outcomes":
+            for key, n in value.items():
+                _PROPERTY_OUTCOMES[key] = _PROPERTY_OUTCOMES.get(key, 0) + n
+        elif name == "property_profile" and not _PROPERTY_PROFILE:
+            _PROPERTY_PROFILE.append(value)
+
+
+def pytest_terminal_summary(terminalreporter):
+    """The property suite's outcome breakdown: plans per test, verified / failed per method,
+    and every failure with its task and reason."""
+    if not _PROPERTY_OUTCOMES:
+        return
+    terminalreporter.section(f"property outcomes (profile {_PROPERTY_PROFILE[0] if _PROPERTY_PROFILE else '?'})")
+    for key, n in sorted(_PROPERTY_OUTCOMES.items()):
         terminalreporter.write_line(f"{n:6d}  {key}")
-    for task, method, message in mod.FAILURES[:10]:
-        terminalreporter.write_line(f"  {method}: {task}: {message[:200]}")

@@ -29,6 +29,8 @@ for vals in (["nan", "0", "0"], ["0", "inf", "0"], ["x", "0", "0"]):
     PLAN_CASES.append((["--start", *vals], ["--start", *vals]))
 for value in ["1", "0", "-3", "2.5", "abc"]:
     PLAN_CASES.append((["--mesh", value], ["--mesh", value]))
+for value in ["0", "-1", "nan", "inf", "abc"]:
+    PLAN_CASES.append((["--time-limit", value], ["--time-limit", value]))
 for flag, value in (("--method", "bogus"), ("--solver", "snopt"), ("--warm-start", "hot"), ("--robot", "ur5")):
     PLAN_CASES.append(([flag, value], [value]))
 CONFLICTS = [
@@ -36,6 +38,8 @@ CONFLICTS = [
     (["--method", "paper", "--mesh", "10"], ["--mesh"]),
     (["--method", "scurve", "--solver", "fatrop"], ["--solver"]),
     (["--method", "paper", "--warm-start", "cold"], ["--warm-start"]),
+    (["--method", "scurve", "--time-limit", "5"], ["--time-limit"]),
+    (["--robot", "panda", "--time-limit", "5"], ["--time-limit"]),
     (["--robot", "panda", "--method", "paper"], ["paper"]),
     (["--robot", "panda", "--method", "scurve"], ["scurve"]),
     (["--robot", "panda", "--start", "0", "0", "0"], ["--start"]),

@@ -123,3 +123,11 @@ def test_killed_sweep_resumes_without_losing_or_repeating_a_row(tmp_path):
     after = _rows(out)
     assert len(after) == 5 and len({r["dx"] for r in after}) == 5
     assert after[: len(before)] == before
+
+
+def test_time_limit_stops_new_solves_and_says_so():
+    """A budget that ends during the first solve: no tightening round or further start
+    begins; the plan is either verified as it stands or fails naming the time limit."""
+    res = plan(paper_task(), "optimal", time_limit=1e-3)
+    assert len(res.info["rounds"]) == 1
+    assert (res.ok and res.check.passed) or (res.status is Status.FAILED and "time limit" in res.message)

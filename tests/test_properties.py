@@ -16,8 +16,10 @@ from __future__ import annotations
 import collections
 import math
 import os
+import time
 
 import numpy as np
+import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
@@ -33,10 +35,21 @@ def examples(n: int):
                     suppress_health_check=[HealthCheck.too_slow, HealthCheck.filter_too_much])
 
 
+#: a plan slower than this [s] is listed in the outcome table with its task
+SLOW_PLAN = 20.0
+
 #: outcome counts "<method>: verified" / "<method>: <status>: <reason>", printed by conftest
 OUTCOMES: collections.Counter = collections.Counter()
-#: (task, method, message) of every failure, printed by conftest (first few)
-FAILURES: list = []
+
+
+@pytest.fixture(autouse=True)
+def _report_outcomes(request):
+    """Attach this test's outcome counts to its report; conftest sums them (also across
+    pytest-xdist workers) and prints the table at the end of the run."""
+    before = collections.Counter(OUTCOMES)
+    yield
+    request.node.user_properties.append(("property_outcomes", dict(OUTCOMES - before)))
+    request.node.user_properties.append(("property_profile", PROFILE))
 
 
 def log_uniform(lo, hi):
@@ -48,14 +61,14 @@ elevations = st.one_of(st.sampled_from([math.pi / 2, -math.pi / 2, -math.radians
 
 
 @st.composite
-def tasks(draw):
+def tasks(draw, min_distance=1e-3, max_margin=0.5):
     el, az = draw(elevations), draw(st.floats(0.0, 2 * math.pi))
-    d = draw(log_uniform(1e-3, 2.0))
+    d = draw(log_uniform(min_distance, 2.0))
     u = np.array([math.cos(el) * math.cos(az), math.cos(el) * math.sin(az), math.sin(el)])
     body = Cylinder(draw(log_uniform(1e-3, 0.05)), draw(log_uniform(0.01, 0.5)), friction=draw(log_uniform(0.05, 2.0)))
     base = Limits()
     limits = Limits(**{k: getattr(base, k) * draw(log_uniform(0.1, 10.0)) for k in base.__dataclass_fields__})
-    margin = draw(st.one_of(st.just(0.0), st.floats(0.0, 0.5)))
+    margin = draw(st.one_of(st.just(0.0), st.floats(0.0, max_margin)))
     return Task(d * u, body, limits, margin=margin)
 
 
@@ -69,7 +82,7 @@ def describe(task) -> str:
 def reason(res) -> str:
     """A short class of a failure message (for the outcome table)."""
     msg = res.message.lower()
-    for key in ("slides", "slide", "lift", "tip", "friction", "deadline", "did not converge", "check", "solver"):
+    for key in ("time limit", "slides", "slide", "lift", "tip", "friction", "deadline", "did not converge", "slower than the analytic", "check", "solver"):
         if key in msg:
             return key
     return msg[:40]
@@ -77,7 +90,14 @@ def reason(res) -> str:
 
 def judged(task, method, **options):
     """Plan and assert the contract: a verified plan, or a typed failure with its reason."""
+    import inspect
+
+    test = next((f.function for f in inspect.stack() if f.function.startswith("test_")), "?")
+    OUTCOMES[f"plans made by {test}"] += 1
+    t0 = time.perf_counter()
     res = plan(task, method, **options)
+    if time.perf_counter() - t0 > SLOW_PLAN:
+        OUTCOMES[f"  slow {method} plan ({time.perf_counter() - t0:.0f} s, {res.status.value}): {describe(task)}"] += 1
     assert isinstance(res.status, Status)
     if res.ok:
         assert res.check is not None and res.check.passed, res.check.summary()
@@ -87,14 +107,20 @@ def judged(task, method, **options):
         assert res.status in (Status.INFEASIBLE, Status.FAILED)
         assert res.message, "a failure must say why"
         OUTCOMES[f"{method}: {res.status.value} ({reason(res)})"] += 1
-        FAILURES.append((describe(task), method, res.message))
+        OUTCOMES[f"  {method} {res.status.value}: {describe(task)}: {res.message[:160]}"] += 1
     return res
 
 
-@examples(40)
+#: the optimal planner's wall-clock budget in this suite [s] (the default is 60 s): a plan that
+#: needs longer must end as an explained failure, which keeps the CI profile to minutes
+PROPERTY_TIME_LIMIT = 10.0
+
+
+@examples(24)
 @given(tasks())
 def test_every_method_verified_or_explained(task):
-    results = {m: judged(task, m) for m in ("scurve", "paper", "optimal")}
+    results = {m: judged(task, m) for m in ("scurve", "paper")}
+    results["optimal"] = judged(task, "optimal", time_limit=PROPERTY_TIME_LIMIT)
     feasible = [r.duration for m, r in results.items() if m != "optimal" and r.ok]
     if results["optimal"].ok and feasible:  # optimal is never slower than a feasible analytic plan
         assert results["optimal"].duration <= min(feasible) * (1 + NEVER_SLOWER_TOL)
@@ -108,40 +134,55 @@ def duration_or_none(task, method):
     return res.duration if res.ok else None
 
 
+#: T* of two tasks on the default mesh (N = 15) scatters by the discretisation and the choice
+#: among nearby local optima of the non-convex NLP. Found by this suite: r = 49.8 mm against
+#: 50 mm (h = 0.135 m, mu = 0.125, friction binding) gave T* 0.19 % slower for the wider base
+#: at N = 15, 0.37 % at N = 10, 0.31 % faster at N = 20, and equal (1e-12) at N = 30; the
+#: narrower base's plan passes the check for the wider one. 0.5 % covers that scatter.
+MESH_SCATTER_TOL = 5e-3
+
+
 def assert_not_slower(loose, tight, method):
-    """T(loose) <= T(tight), within NEVER_SLOWER_TOL for the local optimizer (see
-    toptray.planners.optimal) and to rounding (1e-9) for the analytic planners; a task
-    feasible when tight stays feasible when loosened."""
-    tol = NEVER_SLOWER_TOL if method == "optimal" else 1e-9
+    """T(loose) <= T(tight), within MESH_SCATTER_TOL for the optimizer and to rounding (1e-9)
+    for the analytic planners; a task feasible when tight stays feasible when loosened."""
+    tol = MESH_SCATTER_TOL if method == "optimal" else 1e-9
     if tight is None:
         return
     assert loose is not None, "loosening made a feasible task infeasible"
     assert loose <= tight * (1 + tol), (loose, tight)
 
 
-moderate_tasks = tasks().filter(lambda t: t.distance > 0.01 and t.margin < 0.3)
+moderate_tasks = tasks(min_distance=0.01, max_margin=0.3)
 
 
-@examples(6)
-@given(moderate_tasks, log_uniform(1.05, 3.0), st.sampled_from(["scurve", "paper", "optimal"]))
+ALL = pytest.mark.parametrize("method", ["scurve", "paper", "optimal"])
+
+
+@ALL
+@examples(4)
+@given(task=moderate_tasks, k=log_uniform(1.05, 3.0))
 def test_wider_base_never_slower(task, k, method):
     wide = task.replace(body=Cylinder(min(task.body.radius * k, 0.05), task.body.height, friction=task.body.friction))
     narrow = task.replace(body=Cylinder(task.body.radius, task.body.height, friction=task.body.friction))
     assert_not_slower(duration_or_none(wide, method), duration_or_none(narrow, method), method)
 
 
-@examples(6)
-@given(moderate_tasks, log_uniform(1.05, 3.0), st.sampled_from(["scurve", "paper", "optimal"]))
+@ALL
+@examples(4)
+@given(task=moderate_tasks, k=log_uniform(1.05, 3.0))
 def test_more_friction_never_slower(task, k, method):
     b = task.body
     more = task.replace(body=Cylinder(b.radius, b.height, b.mass, b.friction * k))
     assert_not_slower(duration_or_none(more, method), duration_or_none(task, method), method)
 
 
-@examples(8)
-@given(moderate_tasks, st.sampled_from(list(Limits.__dataclass_fields__)), log_uniform(1.05, 3.0),
-       st.sampled_from(["scurve", "paper", "optimal"]))
+@pytest.mark.parametrize("method", ["scurve", "optimal"])
+@examples(6)
+@given(task=moderate_tasks, name=st.sampled_from(list(Limits.__dataclass_fields__)), k=log_uniform(1.05, 3.0))
 def test_looser_limit_never_slower(task, name, k, method):
+    """Not for ``paper``: the seed paper's heuristic shapes its lean from the limits and is not
+    monotone in them (``toptray bench --suite sensitivity``: the paper's experiment takes
+    1.3128 s at a_max = 13 m/s^2 and 1.3206 s at 26 m/s^2); toptray reproduces it as published."""
     from dataclasses import replace
 
     looser = task.replace(limits=replace(task.limits, **{name: getattr(task.limits, name) * k}))
@@ -153,8 +194,9 @@ def test_looser_limit_never_slower(task, name, k, method):
 MIRROR = np.diag([1.0, -1.0, 1.0])  # reflection in the x-z plane
 
 
-@examples(6)
-@given(moderate_tasks, st.sampled_from(["scurve", "paper", "optimal"]))
+@ALL
+@examples(4)
+@given(task=moderate_tasks)
 def test_mirror_image_task_gives_mirror_image_plan(task, method):
     """Reflecting the line in a vertical plane reflects the plan: same duration, positions
     p' = M p and tray normals n' = M n at every 1 kHz sample (to 1e-9 m / 1e-9)."""

@@ -105,6 +105,8 @@ def plan(task: Task, method: str = "optimal", **options) -> PlanResult:
         why = "plan failed the independent 1 kHz check: " + report.summary()
         if optimizer and not info["optimal"]:
             why = f"solver did not converge ({info['return_status']}) and its last iterate " + why[5:]
+        if info.get("note_time"):
+            why += f" ({info['note_time']} while tightening)"
         return PlanResult(method, Status.FAILED, traj, solve_time, why, info, report)
     if optimizer and not info["optimal"]:
         msg = info.get("note") or f"solver did not converge ({info['return_status']})"

@@ -129,6 +129,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="initial guess (default paper; cold: a straight-line guess, for comparison)")
     g.add_argument("--mesh", type=int, default=None, metavar="N",
                    help="intervals per acceleration / deceleration phase (default 15; 6 with --robot)")
+    g.add_argument("--time-limit", type=float, default=None, metavar="S", dest="time_limit",
+                   help="wall-clock budget of the tray-level plan [s]: no new solve starts after it (default 60)")
     g = pp.add_argument_group("robot (with --method optimal)")
     g.add_argument("--robot", choices=["panda"], default=None,
                    help="plan the joint motion of a Franka Panda holding the tray (exports q1..q7, tau1..tau7 too)")
@@ -144,8 +146,8 @@ def build_parser() -> argparse.ArgumentParser:
     pc.add_argument("file", metavar="FILE.csv")
     _add_task_arguments(pc)
     pb = sub.add_parser("bench", help="run the benchmark suites into a results folder (resumable)",
-                        description="Run the benchmark suites (efficiency map over x/z displacements, the paper's "
-                        "experiment) and write CSV tables, PNG figures and meta.json into --out. Cases already in "
+                        description="Run the benchmark suites (efficiency map, robot map, the paper's experiment, solver, "
+                        "sensitivity) and write CSV tables, PNG figures and meta.json into --out. Cases already in "
                         "the tables are skipped, so an interrupted run resumes.")
     pb.add_argument("--quick", action="store_true", help="small grids (CI: under two minutes)")
     pb.add_argument("--out", default="results", metavar="DIR", help="results folder (default: results)")
@@ -275,12 +277,19 @@ def _cmd_plan(args) -> int:
             if args.mesh < 2:
                 raise InvalidInput(f"--mesh must be an integer >= 2, got {args.mesh}")
             options["N"] = args.mesh
+        if args.time_limit is not None:
+            if not (math.isfinite(args.time_limit) and args.time_limit > 0):
+                raise InvalidInput(f"--time-limit must be a positive number of seconds, got {args.time_limit}")
+            if args.robot is not None:
+                raise InvalidInput("--time-limit applies to the tray-level plan, not to --robot")
+            options["time_limit"] = args.time_limit
         if args.robot is not None:
             options.update(robot=args.robot, start_q=args.start_q)
             if args.tray_offset is not None:
                 options["tray_offset"] = args.tray_offset
-    elif args.no_tilt or args.mesh is not None or args.solver != "ipopt" or args.warm_start != "paper":
-        raise InvalidInput(f"--no-tilt, --solver, --warm-start and --mesh apply to --method optimal, not {args.method!r}")
+    elif args.no_tilt or args.mesh is not None or args.solver != "ipopt" or args.warm_start != "paper" or args.time_limit is not None:
+        raise InvalidInput(f"--no-tilt, --solver, --warm-start, --mesh and --time-limit apply to --method optimal, "
+                           f"not {args.method!r}")
     result = plan(task, args.method, **options)
     if not result.ok:
         if args.json:

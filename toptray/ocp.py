@@ -143,6 +143,12 @@ def solver_variant(name: str, nlp: dict, opts: dict, extra: dict):
 #: healthy solves of the tray-level NLP took at most 7.3 s (N = 6, 2500 iterations); fatrop
 #: can stall inside an iteration, where its own max_iter never triggers.
 FATROP_DEADLINE = 60.0
+#: IPOPT's own wall-time cap of one solve [s] (checked between its iterations): the slowest
+#: healthy tray-level solve measured took 8.8 s (N = 30, cold, 335 iterations).
+SOLVE_WALL_TIME = 60.0
+#: IPOPT's iteration cap of one tray-level solve: healthy solves take at most 366 iterations
+#: (the solver benchmark, N = 6 to 30, warm and cold); 3000 let a hopeless solve run 47 s.
+MAX_ITER = 1000
 
 
 def scaled_solve(solver, w0, lbx, ubx, sc, params, lbg, ubg, lam=None, deadline=None):
@@ -247,7 +253,8 @@ class TrayOCP:
                 "ipopt.sb": "yes",
                 "ipopt.tol": 1e-9,
                 "ipopt.constr_viol_tol": 1e-9,
-                "ipopt.max_iter": 3000,
+                "ipopt.max_iter": MAX_ITER,
+                "ipopt.max_wall_time": SOLVE_WALL_TIME,
                 "ipopt.mu_strategy": "adaptive",
             }
         else:

@@ -62,7 +62,7 @@ def run_solver(out: str, quick: bool) -> str:
         key = tuple(fmt(case[k]) for k in table.key)
         if key in done:
             continue
-        repeats = 1 if quick else (3 if case["level"] == "robot" else 5)
+        repeats = 1 if quick else 3
         if case["level"] == "robot":
             from .. import plan
 

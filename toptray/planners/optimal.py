@@ -27,6 +27,7 @@ round, the NLP's per-constraint residuals at the nodes, the tightened margin and
 
 from __future__ import annotations
 
+import time
 from dataclasses import replace
 
 import numpy as np
@@ -50,6 +51,11 @@ MAX_ROUNDS = 5
 #: optima lie up to ~2e-4 above the exact S-curve where tilting cannot help (measured on the
 #: regression lines). 1e-3 is half of the issue's 0.2 % bar for the level-tray optimum.
 NEVER_SLOWER_TOL = 1e-3
+#: Wall-clock budget of one plan [s]: no new solve (tightening round or start) begins after it;
+#: each IPOPT solve is also capped at :data:`toptray.ocp.SOLVE_WALL_TIME`. Healthy plans of the
+#: regression lines take 0.5-3 s; the property suite found very slender objects on long lines
+#: (accelerations of 0.05 m/s^2) where the multi-start took about 90 s.
+TIME_LIMIT = 60.0
 
 
 def exactly_at_rest(h: np.ndarray, jerk: np.ndarray, x_end: float) -> np.ndarray:
@@ -116,9 +122,9 @@ def _vertical_line(task, scurve_plan, ocp, solver):
     return traj, info
 
 
-def _solve_from(task, ocp, start_name, ref_traj, ref_info, tilt, roll, max_rounds):
-    """One solve (with its tightening rounds) from the given start; returns (traj, sol, rounds,
-    margin, limits)."""
+def _solve_from(task, ocp, start_name, ref_traj, ref_info, tilt, roll, max_rounds, deadline=float("inf")):
+    """One solve (with its tightening rounds, none begun after ``deadline``, a
+    ``time.monotonic()`` value) from the given start; returns (traj, sol, rounds, margin, limits)."""
     N = ocp.N
     if start_name == "cold":
         X0, U0 = _cold_guess(ocp, task)
@@ -142,7 +148,7 @@ def _solve_from(task, ocp, start_name, ref_traj, ref_info, tilt, roll, max_round
             traj = None
             break
         traj = _trajectory_from_solution(task, sol.X, sol.U)
-        if not sol.success or rnd == max_rounds:
+        if not sol.success or rnd == max_rounds or time.monotonic() > deadline:
             break
         report = check_samples(traj.sample_1khz(), task)
         if not report.metrics:  # non-finite samples: nothing to tighten by; the final check says so
@@ -171,6 +177,7 @@ def plan_optimal(
     tilt: bool = True,
     roll: bool = True,
     max_rounds: int = MAX_ROUNDS,
+    time_limit: float = TIME_LIMIT,
 ):
     if solver not in ("ipopt", "fatrop"):
         raise InvalidInput(f"solver must be ipopt or fatrop, got {solver!r}")
@@ -180,6 +187,9 @@ def plan_optimal(
         raise InvalidInput(f"mesh size N must be an integer >= 2, got {N!r}")
     if not (isinstance(interior, int) and interior >= 0):
         raise InvalidInput(f"interior points must be an integer >= 0, got {interior!r}")
+    if not time_limit > 0:
+        raise InvalidInput(f"time limit must be > 0 s, got {time_limit!r}")
+    deadline = time.monotonic() + time_limit
     ocp = get_ocp(N, interior, solver)
     scurve_plan = plan_scurve(task)
     if task.horizontal_direction is None:
@@ -195,13 +205,17 @@ def plan_optimal(
             starts.append(("scurve", True))
         if tilt:
             starts.append(("scurve", False))
-    all_rounds, best = [], None
+    all_rounds, best, timed_out = [], None, False
     for start_name, start_tilt in starts:
+        if all_rounds and time.monotonic() > deadline:
+            timed_out = True
+            break
         if start_name == "scurve":
             r_traj, r_info = scurve_plan
         else:
             r_traj, r_info = ref_traj, ref_info
-        traj, sol, rounds, margin, limits = _solve_from(task, ocp, start_name, r_traj, r_info, start_tilt, roll, max_rounds)
+        traj, sol, rounds, margin, limits = _solve_from(task, ocp, start_name, r_traj, r_info, start_tilt, roll,
+                                                        max_rounds, deadline)
         all_rounds += rounds
         ok = traj is not None and rounds[-1]["success"]
         if ok and (best is None or traj.duration < best[0].duration):
@@ -234,8 +248,12 @@ def plan_optimal(
         raise Infeasible(f"the solver failed ({info['return_status']}) without a usable iterate")
     if warm_start != "cold" and info["optimal"] and traj.duration > bar * (1 + NEVER_SLOWER_TOL):
         info["optimal"] = False
+        tried = f"from {len({(r['start'], r['tilt']) for r in all_rounds})} of {len(starts)} starts before the " \
+            f"{time_limit:g} s time limit" if timed_out else "from every start"
         info["note"] = (
             f"converged to a local optimum ({traj.duration:.6f} s) slower than the analytic plan "
-            f"({bar:.6f} s) from every start"
+            f"({bar:.6f} s) {tried}"
         )
+    elif time.monotonic() > deadline:
+        info["note_time"] = f"the {time_limit:g} s time limit was reached"
     return traj, info
