@@ -14,22 +14,11 @@
 from __future__ import annotations
 
 import argparse
-import statistics
 import sys
-import time
 
 from toptray import paper_task, plan
+from toptray.bench.solver import timed_plans
 from toptray.ocp import get_ocp
-
-
-def run(task, repeats, **opts):
-    nlp, total, res = [], [], None
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        res = plan(task, "optimal", **opts)
-        total.append(time.perf_counter() - t0)
-        nlp.append(sum(r["solve_time"] for r in res.info["rounds"]))
-    return res, statistics.median(nlp), statistics.median(total)
 
 
 def main(argv=None) -> int:
@@ -47,7 +36,7 @@ def main(argv=None) -> int:
     cold = None
     print(f"   {'variant':22s} {'NLP s':>8s} {'plan s':>8s} {'vs cold':>8s} {'iters':>6s} {'vars':>5s}  T* [s]  status")
     for name, opts in rows:
-        res, t_nlp, t_tot = run(task, reps, **opts)
+        res, t_nlp, t_tot = timed_plans(task, reps, **opts)
         cold = t_nlp if cold is None else cold
         print(f"   {name:22s} {t_nlp:8.3f} {t_tot:8.3f} {t_nlp / cold:8.2f} {res.info['iterations']:6d} {res.info['n_variables']:5d}  {res.duration:.5f} {res.status.value}")
 

@@ -20,6 +20,7 @@ import time
 import numpy as np
 
 from toptray import plan
+from toptray.check import binding_constraints
 from toptray.model import PAPER_DELTA, Cylinder, Task
 
 LINES = {
@@ -28,26 +29,6 @@ LINES = {
     "down-forward (0.3, 0, -0.2)": (0.3, 0.0, -0.2),
     "horizontal 0.5 m along x": (0.5, 0.0, 0.0),
 }
-
-
-def binding(res) -> str:
-    m = res.check.metrics
-    names = []
-    for key, label in (("max_cop_ratio", "tipping"), ("max_friction_ratio", "sliding")):
-        if m.get(key, 0.0) >= 0.999:
-            names.append(label)
-    for key, label in (("max_speed", "speed"),):
-        if m.get(key, 0.0) >= 0.999 * 0.6:
-            names.append(label)
-    for k in ("velocity", "acceleration", "jerk", "torque", "torque_rate"):
-        r = m.get(f"max_joint_{k}_ratio")
-        if r is not None:
-            joints = [str(j + 1) for j, x in enumerate(r) if x >= 0.999]
-            if joints:
-                names.append(f"joint {k.replace('_', ' ')} (q{','.join(joints)})")
-    if m.get("min_joint_limit_distance", 1.0) < 1e-3:
-        names.append("joint position")
-    return ", ".join(names) or "none"
 
 
 def main(argv=None) -> int:
@@ -78,14 +59,15 @@ def main(argv=None) -> int:
         if args.quick and not name.startswith("paper"):
             continue
         t0 = time.perf_counter()
-        r = plan(Task(np.array(delta), Cylinder(0.008, 0.2)), "optimal", robot="panda")
+        line = Task(np.array(delta), Cylinder(0.008, 0.2))
+        r = plan(line, "optimal", robot="panda")
         dt = time.perf_counter() - t0
         if not r.ok:
             print(f"   {name:30s} {'':8s} {'':9s} {'':7s}  {r.status.value:9s} {r.message[:100]}")
             continue
         T0 = r.info["tray_level_duration"]
         print(f"   {name:30s} {T0:8.4f} {r.duration:9.4f} {100 * (r.duration / T0 - 1):+6.1f}%  {r.status.value:9s} "
-              f"{binding(r)}  ({dt:.0f} s)")
+              f"{', '.join(binding_constraints(r.check.metrics, line)) or 'none'}  ({dt:.0f} s)")
     return 0
 
 

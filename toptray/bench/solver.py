@@ -33,7 +33,8 @@ def solver_cases(quick: bool):
     return cases
 
 
-def _timed(task, repeats: int, **opts):
+def timed_plans(task, repeats: int, **opts):
+    """(last result, median NLP time [s], median whole-plan time [s]) of ``repeats`` optimal plans."""
     from .. import plan
 
     nlp, total, res = [], [], None
@@ -67,11 +68,11 @@ def run_solver(out: str, quick: bool) -> str:
             from .. import plan
 
             plan(task, "optimal", robot="panda", max_rounds=0)  # build the NLP outside the timing
-            res, t_nlp, t_plan = _timed(task, repeats, robot="panda")
+            res, t_nlp, t_plan = timed_plans(task, repeats, robot="panda")
         else:
             get_ocp(case["N"], 2, case["solver"])  # build outside the timing
             opts = {"N": case["N"], "solver": case["solver"], "warm_start": case["start"]}
-            res, t_nlp, t_plan = _timed(task, repeats, **opts)
+            res, t_nlp, t_plan = timed_plans(task, repeats, **opts)
         if case["level"] == "tray" and case["solver"] == "ipopt" and case["start"] == "cold":
             cold[(fmt(case["N"]), run_id)] = t_nlp
         ref = cold.get((fmt(case["N"]), run_id)) if case["level"] == "tray" else None
