@@ -102,3 +102,25 @@ def test_fatrop_solves_the_same_problem():
     ipopt = plan(paper_task(), "optimal")
     # different local solvers of a non-convex NLP: the same optimum to within 2 %
     assert res.duration == pytest.approx(ipopt.duration, rel=2e-2)
+
+
+def test_exactly_at_rest_projection_is_exact_and_least_norm():
+    """The jerks are corrected onto an exact rest-to-rest end; the correction lies in the row
+    space of the three end conditions (least norm) and is as small as the residual it removes."""
+    from toptray.piecewise import JerkSegments
+    from toptray.planners.optimal import exactly_at_rest
+
+    rng = np.random.default_rng(3)
+    h = rng.uniform(0.01, 0.2, 12)
+    # a rest-to-rest chain to 0.4 m, then a solver-sized residual on its jerks
+    j0 = exactly_at_rest(h, rng.normal(0.0, 50.0, 12), 0.4)
+    noisy = j0 + rng.normal(0.0, 1e-6, 12)
+    j = exactly_at_rest(h, noisy, 0.4)
+    end = JerkSegments.from_jerks(h, j)
+    assert abs(end.x[-1] - 0.4) < 1e-12 and abs(end.v[-1]) < 1e-12 and abs(end.a[-1]) < 1e-12
+    dj = j - noisy
+    rem = np.cumsum(h[::-1])[::-1] - h
+    A = np.vstack([h**3 / 6 + h**2 * rem / 2 + h * rem**2 / 2, h**2 / 2 + h * rem, h])
+    y = np.linalg.lstsq(A.T, dj, rcond=None)[0]
+    assert np.allclose(A.T @ y, dj, atol=1e-12)  # in the row space: the least-norm correction
+    assert np.max(np.abs(dj)) < 1e-4  # of the order of the residual (1e-6) over h^3
