@@ -20,7 +20,7 @@ import time
 
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, Phase, given, settings
 from hypothesis import strategies as st
 
 from toptray import Cylinder, Limits, Status, Task, plan
@@ -30,8 +30,14 @@ PROFILE = os.environ.get("TOPTRAY_PROPERTY_PROFILE", "ci")
 SCALE = {"ci": 1, "release": 10}[PROFILE]
 
 
+#: TOPTRAY_PROPERTY_NO_SHRINK=1 reports the first failing example as found (shrinking re-plans
+#: many variants, minutes each when the optimizer is involved)
+PHASES = (None if not os.environ.get("TOPTRAY_PROPERTY_NO_SHRINK")
+          else (Phase.explicit, Phase.reuse, Phase.generate))
+
+
 def examples(n: int):
-    return settings(max_examples=n * SCALE, deadline=None, derandomize=True, database=None,
+    return settings(max_examples=n * SCALE, deadline=None, derandomize=True, database=None, phases=PHASES or tuple(Phase),
                     suppress_health_check=[HealthCheck.too_slow, HealthCheck.filter_too_much])
 
 
