@@ -146,11 +146,12 @@ FATROP_DEADLINE = 60.0
 #: IPOPT's own wall-time cap of one solve [s] (checked between its iterations): the slowest
 #: healthy tray-level solve measured took 8.8 s (N = 30, cold, 335 iterations).
 SOLVE_WALL_TIME = 60.0
-#: IPOPT's iteration cap of one tray-level solve. Most solves take under 400 iterations, but
-#: the property suite found steep downward lines with very slender objects whose optimum (56 %
-#: faster than the S-curve) needs 818, and a neighbour that did not converge within 1000 and so
-#: fell back to the S-curve. The plan's time limit bounds the cost of a hopeless solve instead.
-MAX_ITER = 3000
+#: IPOPT's iteration cap of one tray-level solve: most solves take under 400 iterations; 3000
+#: let a hopeless solve run 47 s. Known cost (release property profile, left open): a steep
+#: downward line with a very slender object needs 1513 iterations for its optimum, and at this
+#: cap the plan falls back to the S-curve (2.3x slower, still reported optimal). Raising the cap
+#: to 3000 fixed that case but broke a looser-limit property case of the ci profile.
+MAX_ITER = 1000
 
 
 def scaled_solve(solver, w0, lbx, ubx, sc, params, lbg, ubg, lam=None, deadline=None):
