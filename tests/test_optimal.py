@@ -124,3 +124,43 @@ def test_exactly_at_rest_projection_is_exact_and_least_norm():
     y = np.linalg.lstsq(A.T, dj, rcond=None)[0]
     assert np.allclose(A.T @ y, dj, atol=1e-12)  # in the row space: the least-norm correction
     assert np.max(np.abs(dj)) < 1e-4  # of the order of the residual (1e-6) over h^3
+
+
+def _tilted_starts_fail(monkeypatch, spare=()):
+    """Make every tilted start except those named in ``spare`` end as not converged."""
+    import toptray.planners.optimal as opt_mod
+
+    real = opt_mod._solve_from
+
+    def solve_from(task, ocp, start, ref_traj, ref_info, tilt, *args, **kwargs):
+        out = real(task, ocp, start, ref_traj, ref_info, tilt, *args, **kwargs)
+        if tilt and start not in spare:
+            out[2][-1].update(success=False, status="Maximum_Iterations_Exceeded (forced by the test)")
+        return out
+
+    monkeypatch.setattr(opt_mod, "_solve_from", solve_from)
+    return opt_mod
+
+
+def test_level_tray_optimum_is_never_called_optimal_unconfirmed(monkeypatch):
+    """The level-tray optimum is a KKT point of the problem with the tilt fixed, not of the
+    tilted one: when neither the tilted starts nor its own re-solve with tilt converge, the plan
+    is FEASIBLE (it passes the check) and says why, never OPTIMAL."""
+    _tilted_starts_fail(monkeypatch)
+    res = plan(paper_task(), "optimal", warm_start="scurve")
+    assert res.status is Status.FEASIBLE and res.ok, res.message
+    assert "level-tray optimum" in res.message and "NOT optimal" in res.message
+    scurve = plan(paper_task(), "scurve")
+    assert res.duration == pytest.approx(scurve.duration, rel=2e-3)  # issue 3's bar for the level-tray optimum
+
+
+def test_level_tray_optimum_is_polished_with_tilt(monkeypatch):
+    """From the level-tray optimum the tilted problem still finds the tilted optimum (on the
+    paper's experiment tilting pays 3.3 %, README), so a failed tilted start costs nothing."""
+    from toptray.planners.optimal import POLISH_START
+
+    _tilted_starts_fail(monkeypatch, spare=(POLISH_START,))
+    res = plan(paper_task(), "optimal", warm_start="scurve")
+    assert res.status is Status.OPTIMAL, res.message
+    assert res.info["rounds"][-1]["start"] == POLISH_START
+    assert res.duration < plan(paper_task(), "paper").duration

@@ -108,7 +108,7 @@ def judged(task, method, **options):
     if res.ok:
         assert res.check is not None and res.check.passed, res.check.summary()
         assert res.trajectory is not None and math.isfinite(res.duration) and res.duration > 0
-        OUTCOMES[f"{method}: verified"] += 1
+        OUTCOMES[f"{method}: verified, {res.status.value}"] += 1
     else:
         assert res.status in (Status.INFEASIBLE, Status.FAILED)
         assert res.message, "a failure must say why"

@@ -109,7 +109,7 @@ def plan(task: Task, method: str = "optimal", **options) -> PlanResult:
             why += f" ({info['note_time']} while tightening)"
         return PlanResult(method, Status.FAILED, traj, solve_time, why, info, report)
     if optimizer and not info["optimal"]:
-        msg = info.get("note") or f"solver did not converge ({info['return_status']})"
+        msg = info.get("note") or info.get("not_optimal") or f"solver did not converge ({info['return_status']})"
         return PlanResult(method, Status.FAILED if "note" in info else Status.FEASIBLE, traj, solve_time,
                           msg + "; the plan passes the independent 1 kHz check but is NOT optimal", info, report)
     status = Status.OPTIMAL if optimizer else Status.FEASIBLE

@@ -57,7 +57,10 @@ NX = 9  # motion states: (s, s', s''), (phi, phi', phi''), (psi, psi', psi'')
 NXS, NUS = NX + 1, 4  # stage state (motion, interval length h), stage input (3 jerks, dh)
 #: parameter vector layout
 PARAMS = ("distance", "cos_theta", "sin_theta", "radius", "height", "friction", "margin", "min_normal",
-          "v_max", "w_max", "alpha_max", "jr_max", "a_max", "j_max", "h_ref")
+          "v_max", "w_max", "alpha_max", "jr_max", "a_max", "j_max", "h_ref",
+          "scale_v", "scale_a", "scale_j", "scale_w", "scale_alpha", "scale_jr")
+#: the variable scales of the parameter vector, in the order of :class:`MotionScales`' fields
+SCALE_PARAMS = PARAMS[-6:]
 NP = len(PARAMS)
 #: names of the path constraints evaluated at every point (>= 0 safe)
 PATH_NAMES = ("lift", "tipping", "sliding", "torsion", "angular_velocity", "angular_acceleration", "angular_jerk", "speed")
@@ -76,20 +79,60 @@ WARM_START_OPTIONS = {
 }
 
 
+@dataclass(frozen=True)
+class MotionScales:
+    """Typical magnitudes of the motion [SI units], the units of the NLP's scaled variables:
+    line speed, acceleration and jerk; tilt rate, angular acceleration and angular jerk.
+
+    The limits are the natural default, but a slender object moves far below them (a tipping
+    bound of g r / (h/2) = 0.05 m/s^2 under a 4.7 m/s^2 limit), and variables of size 1e-2
+    of their unit slow IPOPT down by hundreds of iterations; :meth:`from_plan` takes them from
+    the warm-start plan instead."""
+
+    v: float
+    a: float
+    j: float
+    w: float
+    alpha: float
+    jr: float
+
+    @classmethod
+    def of_limits(cls, limits) -> "MotionScales":
+        return cls(limits.velocity, limits.acceleration, limits.jerk, limits.angular_velocity,
+                   limits.angular_acceleration, limits.angular_jerk)
+
+    @classmethod
+    def from_plan(cls, progress, lean, limits, floor: float = 1e-2) -> "MotionScales":
+        """The peaks of a plan's line motion ``progress`` and tilt ``lean`` (JerkSegments), each
+        at most its limit. A peak below ``floor`` times its limit (a level or nearly level tray,
+        ``lean`` None) says nothing about the optimum's size: the limit is used instead."""
+        lim = cls.of_limits(limits)
+
+        def peak(sig, order, bound):
+            if sig is None or sig.jerk.size == 0:
+                return bound
+            value = float(np.max(np.abs({1: sig.v, 2: sig.a, 3: sig.jerk}[order])))
+            return min(value, bound) if value >= floor * bound else bound
+
+        return cls(peak(progress, 1, lim.v), peak(progress, 2, lim.a), peak(progress, 3, lim.j),
+                   peak(lean, 1, lim.w), peak(lean, 2, lim.alpha), peak(lean, 3, lim.jr))
+
+
 def _scales(P):
     """Scale factors of the state and input: x = x_scaled * xsc, u = u_scaled * usc."""
     prm = dict(zip(PARAMS, ca.vertsplit(P)))
-    xsc = ca.vertcat(prm["distance"], prm["v_max"], prm["a_max"], 1, prm["w_max"], prm["alpha_max"],
-                     1, prm["w_max"], prm["alpha_max"], prm["h_ref"])
-    usc = ca.vertcat(prm["j_max"], prm["jr_max"], prm["jr_max"], prm["h_ref"])
+    xsc = ca.vertcat(prm["distance"], prm["scale_v"], prm["scale_a"], 1, prm["scale_w"], prm["scale_alpha"],
+                     1, prm["scale_w"], prm["scale_alpha"], prm["h_ref"])
+    usc = ca.vertcat(prm["scale_j"], prm["scale_jr"], prm["scale_jr"], prm["h_ref"])
     return xsc, usc
 
 
 def scales(params: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Numeric :func:`_scales` for a parameter vector."""
     prm = dict(zip(PARAMS, params))
-    xsc = np.array([prm["distance"], prm["v_max"], prm["a_max"], 1, prm["w_max"], prm["alpha_max"], 1, prm["w_max"], prm["alpha_max"], prm["h_ref"]])
-    usc = np.array([prm["j_max"], prm["jr_max"], prm["jr_max"], prm["h_ref"]])
+    xsc = np.array([prm["distance"], prm["scale_v"], prm["scale_a"], 1, prm["scale_w"], prm["scale_alpha"], 1,
+                    prm["scale_w"], prm["scale_alpha"], prm["h_ref"]])
+    usc = np.array([prm["scale_j"], prm["scale_jr"], prm["scale_jr"], prm["h_ref"]])
     return xsc, usc
 
 
@@ -285,15 +328,18 @@ class TrayOCP:
     def n_variables(self) -> int:
         return self.nw
 
-    def params(self, task: Task, margin: float, limits, h_ref: float) -> np.ndarray:
+    def params(self, task: Task, margin: float, limits, h_ref: float, scale: MotionScales | None = None) -> np.ndarray:
         """Parameter vector for ``task`` with the contact ``margin`` and limits used for planning;
-        ``h_ref`` [s] is the time unit of the interval lengths (about the phase time / N)."""
+        ``h_ref`` [s] is the time unit of the interval lengths (about the phase time / N),
+        ``scale`` the units of the other scaled variables (default: the limits)."""
         theta = task.elevation
         b = task.body
+        sc = scale if scale is not None else MotionScales.of_limits(limits)
         return np.array([
             task.distance, np.cos(theta), np.sin(theta), b.radius, b.height, b.friction, margin,
             max(margin, task.min_normal_fraction), limits.velocity, limits.angular_velocity,
             limits.angular_acceleration, limits.angular_jerk, limits.acceleration, limits.jerk, h_ref,
+            sc.v, sc.a, sc.j, sc.w, sc.alpha, sc.jr,
         ])
 
     def bounds(self, task: Task, limits, tilt: bool = True, roll: bool = True, ramp_max: float = np.inf):

@@ -20,6 +20,14 @@ Procedure:
    tilting (whose optimum is the exact S-curve), and the fastest converged solution is returned
    (``info["rounds"]`` lists every start). If none clears the bar, the result says so with a
    ``FAILED`` status; an analytic plan is never substituted.
+5. **Only optima of the problem posed are called optimal.** The level-tray optimum is a KKT
+   point of the restricted problem (tilt fixed to zero), not of the tilted one: it is re-solved
+   in the tilted problem (start ``"level-tray optimum"``). If that does not converge either, the
+   plan is returned as ``FEASIBLE`` (it passes the check) with ``info["not_optimal"]`` saying
+   why, never as ``OPTIMAL``.
+
+The NLP's variables are scaled by the magnitudes of the warm-start plan
+(:class:`toptray.ocp.MotionScales`), not by the limits: a slender object moves far below them.
 
 The result ``info`` carries the solver, its status and iterations, the solve time of each
 round, the NLP's per-constraint residuals at the nodes, the tightened margin and limits.
@@ -35,7 +43,7 @@ import numpy as np
 from ..check import check_samples, excess_ratios
 from ..errors import Infeasible, InvalidInput
 from ..model import Task
-from ..ocp import NX, get_ocp
+from ..ocp import NX, MotionScales, get_ocp
 from ..piecewise import JerkSegments
 from .paper import plan_paper
 from .scurve_planner import level_tray_limits, plan_scurve, trajectory_for
@@ -56,6 +64,8 @@ NEVER_SLOWER_TOL = 1e-3
 #: regression lines take 0.5-3 s; the property suite found very slender objects on long lines
 #: (accelerations of 0.05 m/s^2) where the multi-start took about 90 s.
 TIME_LIMIT = 60.0
+#: name of the start that re-solves the tilted problem from the level-tray optimum
+POLISH_START = "level-tray optimum"
 
 
 def exactly_at_rest(h: np.ndarray, jerk: np.ndarray, x_end: float) -> np.ndarray:
@@ -122,11 +132,14 @@ def _vertical_line(task, scurve_plan, ocp, solver):
     return traj, info
 
 
-def _solve_from(task, ocp, start_name, ref_traj, ref_info, tilt, roll, max_rounds, deadline=float("inf")):
+def _solve_from(task, ocp, start_name, ref_traj, ref_info, tilt, roll, max_rounds, deadline=float("inf"), initial=None):
     """One solve (with its tightening rounds, none begun after ``deadline``, a
-    ``time.monotonic()`` value) from the given start; returns (traj, sol, rounds, margin, limits)."""
+    ``time.monotonic()`` value) from the given start, or from ``initial`` = (w0, h_ref, scale) of
+    an earlier solve; returns (traj, sol, rounds, margin, limits, (h_ref, scale))."""
     N = ocp.N
-    if start_name == "cold":
+    if initial is not None:
+        w0, h_ref, scale = initial
+    elif start_name == "cold":
         X0, U0 = _cold_guess(ocp, task)
         h_ref = task.distance / task.limits.velocity / N
     else:
@@ -135,11 +148,16 @@ def _solve_from(task, ocp, start_name, ref_traj, ref_info, tilt, roll, max_round
         ramps = (a_acc / task.limits.jerk, a_dec / task.limits.jerk)
         X0, U0 = ocp.guess(ref_traj.progress, ref_traj.lean if tilt else None, ref_info["phase_times"], ramps)
         h_ref = max(ref_info["phase_times"][0], ref_info["phase_times"][2]) / N
-    w0 = ocp.pack(X0, U0)
+    if initial is None:
+        # IPOPT: the warm start's magnitudes (the paper's experiment: 53 instead of 120 iterations);
+        # fatrop: the limits (with the plan's magnitudes it stalled on the paper's experiment)
+        scale = None if (start_name == "cold" or ocp.solver_name != "ipopt") else MotionScales.from_plan(
+            ref_traj.progress, ref_traj.lean if tilt else None, task.limits)
+        w0 = ocp.pack(X0, U0)
     margin, limits = task.margin, task.limits
     rounds, traj, sol, lam = [], None, None, (None, None)
     for rnd in range(max_rounds + 1):
-        params = ocp.params(task, margin, limits, h_ref)
+        params = ocp.params(task, margin, limits, h_ref, scale)
         lbx, ubx = ocp.bounds(task, limits, tilt=tilt, roll=roll, ramp_max=h_ref)
         sol = ocp.solve(params, lbx, ubx, w0, *lam)
         rounds.append({"start": start_name, "tilt": tilt, "status": sol.return_status, "success": sol.success,
@@ -164,7 +182,7 @@ def _solve_from(task, ocp, start_name, ref_traj, ref_info, tilt, roll, max_round
         if changes:
             limits = replace(limits, **changes)
         w0, lam = sol.w, (sol.lam_x, sol.lam_g)
-    return traj, sol, rounds, margin, limits
+    return traj, sol, rounds, margin, limits, (h_ref, scale)
 
 
 def plan_optimal(
@@ -214,17 +232,30 @@ def plan_optimal(
             r_traj, r_info = scurve_plan
         else:
             r_traj, r_info = ref_traj, ref_info
-        traj, sol, rounds, margin, limits = _solve_from(task, ocp, start_name, r_traj, r_info, start_tilt, roll,
-                                                        max_rounds, deadline)
+        traj, sol, rounds, margin, limits, unit = _solve_from(task, ocp, start_name, r_traj, r_info, start_tilt, roll,
+                                                              max_rounds, deadline)
         all_rounds += rounds
         ok = traj is not None and rounds[-1]["success"]
+        unconfirmed = None
+        if ok and tilt and not start_tilt:
+            # the level-tray optimum is a KKT point of the restricted problem only: polish it in
+            # the tilted one (its tilt gradient is not zero on an inclined line)
+            polish = _solve_from(task, ocp, POLISH_START, None, None, True, roll, max_rounds, deadline,
+                                 initial=(sol.w, *unit)) if time.monotonic() <= deadline else None
+            if polish is not None:
+                all_rounds += polish[2]
+            if polish is not None and polish[0] is not None and polish[2][-1]["success"] \
+                    and polish[0].duration <= traj.duration * (1 + NEVER_SLOWER_TOL):
+                traj, sol, rounds, margin, limits, unit = polish
+            else:
+                unconfirmed = ("not run: time limit" if polish is None else polish[2][-1]["status"])
         if ok and (best is None or traj.duration < best[0].duration):
-            best = (traj, sol, rounds, margin, limits)
+            best = (traj, sol, rounds, margin, limits, unconfirmed)
         if best is not None and (warm_start == "cold" or best[0].duration <= bar * (1 + NEVER_SLOWER_TOL)):
             break
     if best is None:  # no start converged: keep the last iterate for inspection
-        best = (traj, sol, rounds, margin, limits)
-    traj, sol, rounds, margin, limits = best
+        best = (traj, sol, rounds, margin, limits, None)
+    traj, sol, rounds, margin, limits, unconfirmed = best
     info = {
         "solver": solver,
         "return_status": rounds[-1]["status"] if rounds else "not run",
@@ -253,6 +284,12 @@ def plan_optimal(
         info["note"] = (
             f"converged to a local optimum ({traj.duration:.6f} s) slower than the analytic plan "
             f"({bar:.6f} s) {tried}"
+        )
+    elif unconfirmed is not None:
+        info["optimal"] = False
+        info["not_optimal"] = (
+            f"the plan is the level-tray optimum (the exact S-curve, {traj.duration:.6f} s): the tilted starts did not "
+            f"converge, nor did the tilted problem from the level-tray optimum ({unconfirmed})"
         )
     elif time.monotonic() > deadline:
         info["note_time"] = f"the {time_limit:g} s time limit was reached"
