@@ -136,7 +136,16 @@ def test_every_method_verified_or_explained(task):
 
 
 def duration_or_none(task, method):
+    """T of a usable plan; for ``optimal`` only of a plan that claims optimality. A FEASIBLE
+    optimal-method plan says it is NOT optimal (a level-tray optimum the tilted problem did not
+    converge from, or a non-converged iterate): monotonicity is a property of optima, and such a
+    plan makes no claim to compare (nor does a FAILED one). Found by the release profile: a 1 m line 80 deg downwards
+    (r = 1 mm, h = 0.37 m) whose tilted solves end at the iteration cap at mu = 3.6; the
+    comparisons skipped so are counted in the outcome table."""
     res = judged(task, method)
+    if method == "optimal" and res.status in (Status.FEASIBLE, Status.FAILED):
+        OUTCOMES[f"  monotonicity not compared: optimal plan {res.status.value}, not shown optimal"] += 1
+        return math.nan  # no claim (None is kept for INFEASIBLE: a loosened task must stay feasible)
     return res.duration if res.ok else None
 
 
@@ -150,9 +159,10 @@ MESH_SCATTER_TOL = 5e-3
 
 def assert_not_slower(loose, tight, method):
     """T(loose) <= T(tight), within MESH_SCATTER_TOL for the optimizer and to rounding (1e-9)
-    for the analytic planners; a task feasible when tight stays feasible when loosened."""
+    for the analytic planners; a task feasible when tight stays feasible when loosened. NaN:
+    a plan that makes no optimality claim (see duration_or_none), nothing to compare."""
     tol = MESH_SCATTER_TOL if method == "optimal" else 1e-9
-    if tight is None:
+    if tight is None or math.isnan(tight) or (loose is not None and math.isnan(loose)):
         return
     assert loose is not None, "loosening made a feasible task infeasible"
     assert loose <= tight * (1 + tol), (loose, tight)

@@ -84,10 +84,13 @@ class MotionScales:
     """Typical magnitudes of the motion [SI units], the units of the NLP's scaled variables:
     line speed, acceleration and jerk; tilt rate, angular acceleration and angular jerk.
 
-    The limits are the natural default, but a slender object moves far below them (a tipping
-    bound of g r / (h/2) = 0.05 m/s^2 under a 4.7 m/s^2 limit), and variables of size 1e-2
-    of their unit slow IPOPT down by hundreds of iterations; :meth:`from_plan` takes them from
-    the warm-start plan instead."""
+    The limits are the default. :meth:`from_plan` takes the quantities named in
+    :data:`PLAN_SCALED` from the warm-start plan instead. Measured on the paper's experiment
+    (IPOPT iterations of the first solve, T*; r = 8 mm | r = 4 mm): all from the limits
+    113, 1.26983 s | 268, 1.36472 s; all six from the plan 53, 1.26983 s | 344, 1.39458 s (a
+    worse local optimum); only the angular acceleration from the plan 64, 1.26983 s | 107,
+    1.36381 s. The angular acceleration limit is far above what the plan uses (the tilt is
+    bounded by the tipping and rate limits), so its variables were of size 1e-1 of their unit."""
 
     v: float
     a: float
@@ -96,6 +99,9 @@ class MotionScales:
     alpha: float
     jr: float
 
+    #: the quantities :meth:`from_plan` takes from the plan (see the class docstring)
+    PLAN_SCALED = ("alpha",)
+
     @classmethod
     def of_limits(cls, limits) -> "MotionScales":
         return cls(limits.velocity, limits.acceleration, limits.jerk, limits.angular_velocity,
@@ -103,9 +109,10 @@ class MotionScales:
 
     @classmethod
     def from_plan(cls, progress, lean, limits, floor: float = 1e-2) -> "MotionScales":
-        """The peaks of a plan's line motion ``progress`` and tilt ``lean`` (JerkSegments), each
-        at most its limit. A peak below ``floor`` times its limit (a level or nearly level tray,
-        ``lean`` None) says nothing about the optimum's size: the limit is used instead."""
+        """The limits, except for the quantities of :data:`PLAN_SCALED`: the peaks of a plan's
+        line motion ``progress`` and tilt ``lean`` (JerkSegments), at most the limit. A peak
+        below ``floor`` times its limit (a level or nearly level tray, ``lean`` None) says
+        nothing about the optimum's size: the limit is used instead."""
         lim = cls.of_limits(limits)
 
         def peak(sig, order, bound):
@@ -114,8 +121,9 @@ class MotionScales:
             value = float(np.max(np.abs({1: sig.v, 2: sig.a, 3: sig.jerk}[order])))
             return min(value, bound) if value >= floor * bound else bound
 
-        return cls(peak(progress, 1, lim.v), peak(progress, 2, lim.a), peak(progress, 3, lim.j),
-                   peak(lean, 1, lim.w), peak(lean, 2, lim.alpha), peak(lean, 3, lim.jr))
+        plan = {"v": (progress, 1), "a": (progress, 2), "j": (progress, 3), "w": (lean, 1), "alpha": (lean, 2),
+                "jr": (lean, 3)}
+        return cls(**{k: peak(*plan[k], getattr(lim, k)) if k in cls.PLAN_SCALED else getattr(lim, k) for k in plan})
 
 
 def _scales(P):

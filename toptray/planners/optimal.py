@@ -149,7 +149,7 @@ def _solve_from(task, ocp, start_name, ref_traj, ref_info, tilt, roll, max_round
         X0, U0 = ocp.guess(ref_traj.progress, ref_traj.lean if tilt else None, ref_info["phase_times"], ramps)
         h_ref = max(ref_info["phase_times"][0], ref_info["phase_times"][2]) / N
     if initial is None:
-        # IPOPT: the warm start's magnitudes (the paper's experiment: 53 instead of 120 iterations);
+        # IPOPT: partly the warm start's magnitudes (MotionScales: the paper's experiment 64 instead of 113 iterations);
         # fatrop: the limits (with the plan's magnitudes it stalled on the paper's experiment)
         scale = None if (start_name == "cold" or ocp.solver_name != "ipopt") else MotionScales.from_plan(
             ref_traj.progress, ref_traj.lean if tilt else None, task.limits)
