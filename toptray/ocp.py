@@ -77,6 +77,8 @@ WARM_START_OPTIONS = {
     "ipopt.warm_start_slack_bound_frac": 1e-8,
     "ipopt.warm_start_mult_bound_push": 1e-8,
 }
+#: IPOPT options of the second try of a failed start (see :attr:`TrayOCP.robust_solver`)
+ROBUST_OPTIONS = {"ipopt.mu_strategy": "monotone", "ipopt.mu_init": 0.1}
 
 
 @dataclass(frozen=True)
@@ -444,14 +446,27 @@ class TrayOCP:
                 self._warm_solver = solver_variant("tray_ocp_warm", self._nlp, self._opts, WARM_START_OPTIONS)
         return self._warm_solver
 
-    def solve(self, params, lbx, ubx, w0, lam_x0=None, lam_g0=None) -> RawSolution:
+    @property
+    def robust_solver(self):
+        """IPOPT with the monotone barrier update from mu_init 0.1: the second try of a start whose
+        first solve did not converge (measured on a 1 m line 83 deg downwards, r = 1 mm,
+        h = 0.24 m, v_max 0.06 m/s: the adaptive update stopped at the iteration cap from every
+        start, the monotone one converged in 181 iterations). Built on first use."""
+        if getattr(self, "_robust_solver", None) is None:
+            self._robust_solver = solver_variant("tray_ocp_robust", self._nlp, self._opts, ROBUST_OPTIONS) \
+                if self.solver_name == "ipopt" else self.solver
+        return self._robust_solver
+
+    def solve(self, params, lbx, ubx, w0, lam_x0=None, lam_g0=None, robust: bool = False) -> RawSolution:
         """Solve from the physical-unit guess ``w0`` within the physical bounds. Multipliers,
         if given (those of a previous solve of this OCP, in its scaled variables), select the
-        primal-dual warm start of :attr:`warm_solver`."""
+        primal-dual warm start of :attr:`warm_solver`; ``robust`` (without multipliers) the
+        :attr:`robust_solver`."""
         lbg, ubg = self.constraint_bounds()
         sc = self.scale_vector(params)
         warm = lam_x0 is not None and lam_g0 is not None
-        w, g, lam_x, lam_g, f, stats, wall = scaled_solve(self.warm_solver if warm else self.solver, w0, lbx, ubx, sc, params,
+        solver = self.warm_solver if warm else (self.robust_solver if robust else self.solver)
+        w, g, lam_x, lam_g, f, stats, wall = scaled_solve(solver, w0, lbx, ubx, sc, params,
                                                        lbg, ubg, (lam_x0, lam_g0) if warm else None,
                                                        FATROP_DEADLINE if self.solver_name == "fatrop" else None)
         X, U = w[self._xi], w[self._ui]

@@ -162,6 +162,12 @@ def _solve_from(task, ocp, start_name, ref_traj, ref_info, tilt, roll, max_round
         sol = ocp.solve(params, lbx, ubx, w0, *lam)
         rounds.append({"start": start_name, "tilt": tilt, "status": sol.return_status, "success": sol.success,
                        "iterations": sol.iterations, "solve_time": sol.solve_time, "margin": margin})
+        if rnd == 0 and not sol.success and ocp.solver_name == "ipopt" and time.monotonic() <= deadline:
+            # second try of this start with the monotone barrier update (TrayOCP.robust_solver)
+            sol = ocp.solve(params, lbx, ubx, w0, robust=True)
+            rounds.append({"start": start_name, "tilt": tilt, "status": sol.return_status, "success": sol.success,
+                           "iterations": sol.iterations, "solve_time": sol.solve_time, "margin": margin,
+                           "barrier": "monotone"})
         if not np.all(np.isfinite(sol.w)):
             traj = None
             break
