@@ -164,3 +164,20 @@ def test_level_tray_optimum_is_polished_with_tilt(monkeypatch):
     assert res.status is Status.OPTIMAL, res.message
     assert res.info["rounds"][-1]["start"] == POLISH_START
     assert res.duration < plan(paper_task(), "paper").duration
+
+
+@pytest.mark.slow
+def test_a_failed_start_is_tried_again_with_the_monotone_barrier():
+    """Found by the property suite (rounded here): a 1 m line 83 deg downwards, r = 1 mm,
+    h = 0.24 m, v_max 0.06 m/s. IPOPT's adaptive barrier update stops at its iteration cap from
+    the paper start (and from every other start); the second try with the monotone update
+    converges, to a plan that tilts and beats the S-curve."""
+    from toptray import Cylinder, Limits, Task
+
+    task = Task(np.array([0.124515, 0.001245, -0.992217]), Cylinder(0.001, 0.2355, friction=1.0),
+                Limits(0.06, 40.0, 1.18e4, 10.8, 9.0, 6e3), margin=0.134)
+    res = plan(task, "optimal")
+    assert res.status is Status.OPTIMAL, res.message
+    first, second = res.info["rounds"][:2]
+    assert not first["success"] and second.get("barrier") == "monotone" and second["success"]
+    assert res.duration < plan(task, "scurve").duration

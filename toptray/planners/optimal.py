@@ -6,7 +6,9 @@ Procedure:
    are sampled on the stage layout of the NLP, its phase durations set the block lengths.
    ``warm_start="cold"`` starts instead from a straight-line guess (s linear in time over
    T_0 = 2 p / v_max + v_max / a_max, tray level) — for comparison only.
-2. **Solve** with IPOPT (default) or fatrop.
+2. **Solve** with IPOPT (default) or fatrop. A start whose first IPOPT solve does not converge
+   is tried once more from the same guess with the monotone barrier update
+   (:attr:`toptray.ocp.TrayOCP.robust_solver`; the round carries ``"barrier": "monotone"``).
 3. **Check at 1 kHz and tighten.** The contact conditions and the angular and speed limits are
    imposed at the nodes and at interior points of every interval only. The trajectory rebuilt
    from the solution (exact integration of the jerks) is sampled at 1 kHz and judged by
