@@ -16,7 +16,7 @@ import time
 import numpy as np
 import pytest
 
-from toptray import Status, cli, paper_task, plan
+from toptray import InvalidInput, Status, cli, paper_task, plan
 from toptray.trajectory import Trajectory
 
 
@@ -131,3 +131,13 @@ def test_time_limit_stops_new_solves_and_says_so():
     res = plan(paper_task(), "optimal", time_limit=1e-3)
     assert len(res.info["rounds"]) == 1
     assert (res.ok and res.check.passed) or (res.status is Status.FAILED and "time limit" in res.message)
+
+
+def test_iteration_budget_stops_new_solves_and_says_so():
+    """The same with the deterministic budget: one iteration lets the first solve run to its
+    end, and nothing after it begins."""
+    res = plan(paper_task(), "optimal", iteration_budget=1)
+    assert len(res.info["rounds"]) == 1
+    assert (res.ok and res.check.passed) or (res.status is Status.FAILED and "budget of 1 iterations" in res.message)
+    with pytest.raises(InvalidInput, match="iteration budget"):
+        plan(paper_task(), "optimal", iteration_budget=0)

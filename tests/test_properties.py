@@ -88,7 +88,7 @@ def describe(task) -> str:
 def reason(res) -> str:
     """A short class of a failure message (for the outcome table)."""
     msg = res.message.lower()
-    for key in ("time limit", "slides", "slide", "lift", "tip", "friction", "deadline", "did not converge", "slower than the analytic", "check", "solver"):
+    for key in ("time limit", "budget", "slides", "slide", "lift", "tip", "friction", "deadline", "did not converge", "slower than the analytic", "check", "solver"):
         if key in msg:
             return key
     return msg[:40]
@@ -101,6 +101,8 @@ def judged(task, method, **options):
     test = next((f.function for f in inspect.stack() if f.function.startswith("test_")), "?")
     OUTCOMES[f"plans made by {test}"] += 1
     t0 = time.perf_counter()
+    if method == "optimal":
+        options.setdefault("time_limit", SAFETY_TIME_LIMIT)
     res = plan(task, method, **options)
     if time.perf_counter() - t0 > SLOW_PLAN:
         OUTCOMES[f"  slow {method} plan ({time.perf_counter() - t0:.0f} s, {res.status.value}): {describe(task)}"] += 1
@@ -117,16 +119,20 @@ def judged(task, method, **options):
     return res
 
 
-#: the optimal planner's wall-clock budget in this suite [s] (the default is 60 s): a plan that
-#: needs longer must end as an explained failure, which keeps the CI profile to minutes
-PROPERTY_TIME_LIMIT = 10.0
+#: the optimal planner's budget in this suite. Iterations, not seconds, so that a plan is a
+#: deterministic function of its task (a wall-clock limit made a mirror pair differ by 2e-6 in
+#: the release profile: one of the two ran out of time a round earlier); the time limit is
+#: only a safety net. The every-method test keeps to 1500 iterations (about 15 s), which bounds
+#: the CI profile to minutes; the other properties use the default budget.
+PROPERTY_ITERATIONS = 1500
+SAFETY_TIME_LIMIT = 600.0
 
 
 @examples(24)
 @given(tasks())
 def test_every_method_verified_or_explained(task):
     results = {m: judged(task, m) for m in ("scurve", "paper")}
-    results["optimal"] = judged(task, "optimal", time_limit=PROPERTY_TIME_LIMIT)
+    results["optimal"] = judged(task, "optimal", iteration_budget=PROPERTY_ITERATIONS)
     feasible = [r.duration for m, r in results.items() if m != "optimal" and r.ok]
     if results["optimal"].ok and feasible:  # optimal is never slower than a feasible analytic plan
         assert results["optimal"].duration <= min(feasible) * (1 + NEVER_SLOWER_TOL)

@@ -66,8 +66,34 @@ NEVER_SLOWER_TOL = 1e-3
 #: regression lines take 0.5-3 s; the property suite found very slender objects on long lines
 #: (accelerations of 0.05 m/s^2) where the multi-start took about 90 s.
 TIME_LIMIT = 60.0
+#: Solver iterations one plan may spend (summed over its solves; no new solve begins once they
+#: are spent, except the level-tray start): deterministic, unlike the time limit. The paper's
+#: experiment takes 73; the slowest healthy plans of the property suite about 2000 (a start at
+#: the 1000-iteration cap and its second try, then a converging start).
+ITERATION_BUDGET = 4000
 #: name of the start that re-solves the tilted problem from the level-tray optimum
 POLISH_START = "level-tray optimum"
+
+
+class Budget:
+    """What a plan may still spend: a wall-clock ``deadline`` (a ``time.monotonic()`` value) and
+    a number of solver ``iterations``. The iteration budget makes the outcome a deterministic
+    function of the task (the time limit is a safety net that depends on the machine)."""
+
+    def __init__(self, time_limit: float, iterations: int):
+        self.deadline = time.monotonic() + time_limit
+        self.iterations_left = iterations
+
+    def spend(self, iterations: int) -> None:
+        self.iterations_left -= max(iterations, 0)
+
+    @property
+    def out_of_time(self) -> bool:
+        return time.monotonic() > self.deadline
+
+    @property
+    def spent(self) -> bool:
+        return self.out_of_time or self.iterations_left <= 0
 
 
 def exactly_at_rest(h: np.ndarray, jerk: np.ndarray, x_end: float) -> np.ndarray:
@@ -134,10 +160,10 @@ def _vertical_line(task, scurve_plan, ocp, solver):
     return traj, info
 
 
-def _solve_from(task, ocp, start_name, ref_traj, ref_info, tilt, roll, max_rounds, deadline=float("inf"), initial=None):
-    """One solve (with its tightening rounds, none begun after ``deadline``, a
-    ``time.monotonic()`` value) from the given start, or from ``initial`` = (w0, h_ref, scale) of
-    an earlier solve; returns (traj, sol, rounds, margin, limits, (h_ref, scale))."""
+def _solve_from(task, ocp, start_name, ref_traj, ref_info, tilt, roll, max_rounds, budget, initial=None):
+    """One solve (with its tightening rounds, none begun once the :class:`Budget` is spent) from
+    the given start, or from ``initial`` = (w0, h_ref, scale) of an earlier solve; returns
+    (traj, sol, rounds, margin, limits, (h_ref, scale))."""
     N = ocp.N
     if initial is not None:
         w0, h_ref, scale = initial
@@ -162,11 +188,13 @@ def _solve_from(task, ocp, start_name, ref_traj, ref_info, tilt, roll, max_round
         params = ocp.params(task, margin, limits, h_ref, scale)
         lbx, ubx = ocp.bounds(task, limits, tilt=tilt, roll=roll, ramp_max=h_ref)
         sol = ocp.solve(params, lbx, ubx, w0, *lam)
+        budget.spend(sol.iterations)
         rounds.append({"start": start_name, "tilt": tilt, "status": sol.return_status, "success": sol.success,
                        "iterations": sol.iterations, "solve_time": sol.solve_time, "margin": margin})
-        if rnd == 0 and not sol.success and ocp.solver_name == "ipopt" and time.monotonic() <= deadline:
+        if rnd == 0 and not sol.success and ocp.solver_name == "ipopt" and not budget.spent:
             # second try of this start with the monotone barrier update (TrayOCP.robust_solver)
             sol = ocp.solve(params, lbx, ubx, w0, robust=True)
+            budget.spend(sol.iterations)
             rounds.append({"start": start_name, "tilt": tilt, "status": sol.return_status, "success": sol.success,
                            "iterations": sol.iterations, "solve_time": sol.solve_time, "margin": margin,
                            "barrier": "monotone"})
@@ -174,7 +202,7 @@ def _solve_from(task, ocp, start_name, ref_traj, ref_info, tilt, roll, max_round
             traj = None
             break
         traj = _trajectory_from_solution(task, sol.X, sol.U)
-        if not sol.success or rnd == max_rounds or time.monotonic() > deadline:
+        if not sol.success or rnd == max_rounds or budget.spent:
             break
         report = check_samples(traj.sample_1khz(), task)
         if not report.metrics:  # non-finite samples: nothing to tighten by; the final check says so
@@ -204,6 +232,7 @@ def plan_optimal(
     roll: bool = True,
     max_rounds: int = MAX_ROUNDS,
     time_limit: float = TIME_LIMIT,
+    iteration_budget: int = ITERATION_BUDGET,
 ):
     if solver not in ("ipopt", "fatrop"):
         raise InvalidInput(f"solver must be ipopt or fatrop, got {solver!r}")
@@ -215,7 +244,9 @@ def plan_optimal(
         raise InvalidInput(f"interior points must be an integer >= 0, got {interior!r}")
     if not time_limit > 0:
         raise InvalidInput(f"time limit must be > 0 s, got {time_limit!r}")
-    deadline = time.monotonic() + time_limit
+    if not (isinstance(iteration_budget, int) and iteration_budget >= 1):
+        raise InvalidInput(f"iteration budget must be an integer >= 1, got {iteration_budget!r}")
+    budget = Budget(time_limit, iteration_budget)
     ocp = get_ocp(N, interior, solver)
     scurve_plan = plan_scurve(task)
     if task.horizontal_direction is None:
@@ -233,7 +264,10 @@ def plan_optimal(
             starts.append(("scurve", False))
     all_rounds, best, timed_out = [], None, False
     for start_name, start_tilt in starts:
-        if all_rounds and time.monotonic() > deadline:
+        # the level-tray start (cheap, and its optimum is the exact S-curve) is exempt from the
+        # iteration budget, not from the time limit
+        level = warm_start != "cold" and tilt and not start_tilt
+        if all_rounds and (budget.out_of_time or (budget.spent and not level)):
             timed_out = True
             break
         if start_name == "scurve":
@@ -241,22 +275,22 @@ def plan_optimal(
         else:
             r_traj, r_info = ref_traj, ref_info
         traj, sol, rounds, margin, limits, unit = _solve_from(task, ocp, start_name, r_traj, r_info, start_tilt, roll,
-                                                              max_rounds, deadline)
+                                                              max_rounds, budget)
         all_rounds += rounds
         ok = traj is not None and rounds[-1]["success"]
         unconfirmed = None
         if ok and tilt and not start_tilt:
             # the level-tray optimum is a KKT point of the restricted problem only: polish it in
             # the tilted one (its tilt gradient is not zero on an inclined line)
-            polish = _solve_from(task, ocp, POLISH_START, None, None, True, roll, max_rounds, deadline,
-                                 initial=(sol.w, *unit)) if time.monotonic() <= deadline else None
+            polish = _solve_from(task, ocp, POLISH_START, None, None, True, roll, max_rounds, budget,
+                                 initial=(sol.w, *unit)) if not budget.spent else None
             if polish is not None:
                 all_rounds += polish[2]
             if polish is not None and polish[0] is not None and polish[2][-1]["success"] \
                     and polish[0].duration <= traj.duration * (1 + NEVER_SLOWER_TOL):
                 traj, sol, rounds, margin, limits, unit = polish
             else:
-                unconfirmed = ("not run: time limit" if polish is None else polish[2][-1]["status"])
+                unconfirmed = ("not run: budget spent" if polish is None else polish[2][-1]["status"])
         if ok and (best is None or traj.duration < best[0].duration):
             best = (traj, sol, rounds, margin, limits, unconfirmed)
         if best is not None and (warm_start == "cold" or best[0].duration <= bar * (1 + NEVER_SLOWER_TOL)):
@@ -285,13 +319,21 @@ def plan_optimal(
     }
     if traj is None:
         raise Infeasible(f"the solver failed ({info['return_status']}) without a usable iterate")
-    if warm_start != "cold" and info["optimal"] and traj.duration > bar * (1 + NEVER_SLOWER_TOL):
+    limit = f"{time_limit:g} s time limit" if budget.out_of_time else f"budget of {iteration_budget} iterations"
+    slower = warm_start != "cold" and traj.duration > bar * (1 + NEVER_SLOWER_TOL)
+    if slower and info["optimal"]:
         info["optimal"] = False
         tried = f"from {len({(r['start'], r['tilt']) for r in all_rounds})} of {len(starts)} starts before the " \
-            f"{time_limit:g} s time limit" if timed_out else "from every start"
+            f"{limit} ran out" if timed_out else "from every start"
         info["note"] = (
             f"converged to a local optimum ({traj.duration:.6f} s) slower than the analytic plan "
             f"({bar:.6f} s) {tried}"
+        )
+    elif slower and unconfirmed is None:
+        # a non-converged last iterate slower than an analytic plan is of no use to anybody
+        info["note"] = (
+            f"solver did not converge ({info['return_status']}) and its last iterate ({traj.duration:.6f} s) is "
+            f"slower than the analytic plan ({bar:.6f} s)" + (f"; the {limit} ran out" if budget.spent else "")
         )
     elif unconfirmed is not None:
         info["optimal"] = False
@@ -299,6 +341,6 @@ def plan_optimal(
             f"the plan is the level-tray optimum (the exact S-curve, {traj.duration:.6f} s): the tilted starts did not "
             f"converge, nor did the tilted problem from the level-tray optimum ({unconfirmed})"
         )
-    elif time.monotonic() > deadline:
-        info["note_time"] = f"the {time_limit:g} s time limit was reached"
+    elif budget.spent:
+        info["note_time"] = f"the {limit} ran out"
     return traj, info
