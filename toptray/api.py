@@ -103,7 +103,9 @@ def plan(task: Task, method: str = "optimal", **options) -> PlanResult:
     optimizer = "optimal" in info
     if not report.passed:
         why = "plan failed the independent 1 kHz check: " + report.summary()
-        if optimizer and not info["optimal"]:
+        if optimizer and info.get("not_optimal"):
+            why = info["not_optimal"] + "; and it " + why[5:]
+        elif optimizer and not info["optimal"]:
             why = f"solver did not converge ({info['return_status']}) and its last iterate " + why[5:]
         if info.get("note_time"):
             why += f" ({info['note_time']} while tightening)"

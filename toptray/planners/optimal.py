@@ -160,11 +160,16 @@ def _vertical_line(task, scurve_plan, ocp, solver):
     return traj, info
 
 
-def _solve_from(task, ocp, start_name, ref_traj, ref_info, tilt, roll, max_rounds, budget, initial=None):
+def _solve_from(task, ocp, start_name, ref_traj, ref_info, tilt, roll, max_rounds, budget, initial=None, exempt=False):
     """One solve (with its tightening rounds, none begun once the :class:`Budget` is spent) from
     the given start, or from ``initial`` = (w0, h_ref, scale) of an earlier solve; returns
-    (traj, sol, rounds, margin, limits, (h_ref, scale))."""
+    (traj, sol, rounds, margin, limits, (h_ref, scale)); ``exempt``: only the time limit counts.
+    """
     N = ocp.N
+
+    def spent():
+        return budget.out_of_time if exempt else budget.spent
+
     if initial is not None:
         w0, h_ref, scale = initial
     elif start_name == "cold":
@@ -191,7 +196,7 @@ def _solve_from(task, ocp, start_name, ref_traj, ref_info, tilt, roll, max_round
         budget.spend(sol.iterations)
         rounds.append({"start": start_name, "tilt": tilt, "status": sol.return_status, "success": sol.success,
                        "iterations": sol.iterations, "solve_time": sol.solve_time, "margin": margin})
-        if rnd == 0 and not sol.success and ocp.solver_name == "ipopt" and not budget.spent:
+        if rnd == 0 and not sol.success and ocp.solver_name == "ipopt" and not spent():
             # second try of this start with the monotone barrier update (TrayOCP.robust_solver)
             sol = ocp.solve(params, lbx, ubx, w0, robust=True)
             budget.spend(sol.iterations)
@@ -202,7 +207,7 @@ def _solve_from(task, ocp, start_name, ref_traj, ref_info, tilt, roll, max_round
             traj = None
             break
         traj = _trajectory_from_solution(task, sol.X, sol.U)
-        if not sol.success or rnd == max_rounds or budget.spent:
+        if not sol.success or rnd == max_rounds or spent():
             break
         report = check_samples(traj.sample_1khz(), task)
         if not report.metrics:  # non-finite samples: nothing to tighten by; the final check says so
@@ -275,7 +280,7 @@ def plan_optimal(
         else:
             r_traj, r_info = ref_traj, ref_info
         traj, sol, rounds, margin, limits, unit = _solve_from(task, ocp, start_name, r_traj, r_info, start_tilt, roll,
-                                                              max_rounds, budget)
+                                                              max_rounds, budget, exempt=level)
         all_rounds += rounds
         ok = traj is not None and rounds[-1]["success"]
         unconfirmed = None
