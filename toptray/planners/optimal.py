@@ -28,8 +28,9 @@ Procedure:
    plan is returned as ``FEASIBLE`` (it passes the check) with ``info["not_optimal"]`` saying
    why, never as ``OPTIMAL``.
 
-The NLP's variables are scaled by the magnitudes of the warm-start plan
-(:class:`toptray.ocp.MotionScales`), not by the limits: a slender object moves far below them.
+The NLP's variables are scaled by the limits, except the angular accelerations, which IPOPT
+solves scale by the warm-start plan's peak (:class:`toptray.ocp.MotionScales`, with the
+measurements that chose this).
 
 The result ``info`` carries the solver, its status and iterations, the solve time of each
 round, the NLP's per-constraint residuals at the nodes, the tightened margin and limits.
@@ -192,17 +193,17 @@ def _solve_from(task, ocp, start_name, ref_traj, ref_info, tilt, roll, max_round
     for rnd in range(max_rounds + 1):
         params = ocp.params(task, margin, limits, h_ref, scale)
         lbx, ubx = ocp.bounds(task, limits, tilt=tilt, roll=roll, ramp_max=h_ref)
-        sol = ocp.solve(params, lbx, ubx, w0, *lam)
-        budget.spend(sol.iterations)
-        rounds.append({"start": start_name, "tilt": tilt, "status": sol.return_status, "success": sol.success,
-                       "iterations": sol.iterations, "solve_time": sol.solve_time, "margin": margin})
-        if rnd == 0 and not sol.success and ocp.solver_name == "ipopt" and not spent():
-            # second try of this start with the monotone barrier update (TrayOCP.robust_solver)
-            sol = ocp.solve(params, lbx, ubx, w0, robust=True)
+        def solve(*args, **extra):
+            sol = ocp.solve(params, lbx, ubx, w0, *args, robust="barrier" in extra)
             budget.spend(sol.iterations)
             rounds.append({"start": start_name, "tilt": tilt, "status": sol.return_status, "success": sol.success,
-                           "iterations": sol.iterations, "solve_time": sol.solve_time, "margin": margin,
-                           "barrier": "monotone"})
+                           "iterations": sol.iterations, "solve_time": sol.solve_time, "margin": margin, **extra})
+            return sol
+
+        sol = solve(*lam)
+        if rnd == 0 and not sol.success and ocp.solver_name == "ipopt" and not spent():
+            # second try of this start with the monotone barrier update (TrayOCP.robust_solver)
+            sol = solve(barrier="monotone")
         if not np.all(np.isfinite(sol.w)):
             traj = None
             break
