@@ -59,8 +59,6 @@ NXS, NUS = NX + 1, 4  # stage state (motion, interval length h), stage input (3 
 PARAMS = ("distance", "cos_theta", "sin_theta", "radius", "height", "friction", "margin", "min_normal",
           "v_max", "w_max", "alpha_max", "jr_max", "a_max", "j_max", "h_ref",
           "scale_v", "scale_a", "scale_j", "scale_w", "scale_alpha", "scale_jr")
-#: the variable scales of the parameter vector, in the order of :class:`MotionScales`' fields
-SCALE_PARAMS = PARAMS[-6:]
 NP = len(PARAMS)
 #: names of the path constraints evaluated at every point (>= 0 safe)
 PATH_NAMES = ("lift", "tipping", "sliding", "torsion", "angular_velocity", "angular_acceleration", "angular_jerk", "speed")
@@ -128,22 +126,25 @@ class MotionScales:
         return cls(**{k: peak(*plan[k], getattr(lim, k)) if k in cls.PLAN_SCALED else getattr(lim, k) for k in plan})
 
 
-def _scales(P):
-    """Scale factors of the state and input: x = x_scaled * xsc, u = u_scaled * usc."""
-    prm = dict(zip(PARAMS, ca.vertsplit(P)))
-    xsc = ca.vertcat(prm["distance"], prm["scale_v"], prm["scale_a"], 1, prm["scale_w"], prm["scale_alpha"],
-                     1, prm["scale_w"], prm["scale_alpha"], prm["h_ref"])
-    usc = ca.vertcat(prm["scale_j"], prm["scale_jr"], prm["scale_jr"], prm["h_ref"])
+def _scale_entries(prm: dict) -> tuple[list, list]:
+    """Scale factors of the state and input, x = x_scaled * xsc and u = u_scaled * usc, from the
+    named parameters ``prm`` (CasADi symbols or numbers)."""
+    xsc = [prm["distance"], prm["scale_v"], prm["scale_a"], 1, prm["scale_w"], prm["scale_alpha"],
+           1, prm["scale_w"], prm["scale_alpha"], prm["h_ref"]]
+    usc = [prm["scale_j"], prm["scale_jr"], prm["scale_jr"], prm["h_ref"]]
     return xsc, usc
+
+
+def _scales(P):
+    """:func:`_scale_entries` of the symbolic parameter vector, as CasADi column vectors."""
+    xsc, usc = _scale_entries(dict(zip(PARAMS, ca.vertsplit(P))))
+    return ca.vertcat(*xsc), ca.vertcat(*usc)
 
 
 def scales(params: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Numeric :func:`_scales` for a parameter vector."""
-    prm = dict(zip(PARAMS, params))
-    xsc = np.array([prm["distance"], prm["scale_v"], prm["scale_a"], 1, prm["scale_w"], prm["scale_alpha"], 1,
-                    prm["scale_w"], prm["scale_alpha"], prm["h_ref"]])
-    usc = np.array([prm["scale_j"], prm["scale_jr"], prm["scale_jr"], prm["h_ref"]])
-    return xsc, usc
+    """:func:`_scale_entries` of a numeric parameter vector."""
+    xsc, usc = _scale_entries(dict(zip(PARAMS, params)))
+    return np.array(xsc, dtype=float), np.array(usc, dtype=float)
 
 
 def _poly(x, jerk, tau):
@@ -200,10 +201,10 @@ FATROP_DEADLINE = 60.0
 #: healthy tray-level solve measured took 8.8 s (N = 30, cold, 335 iterations).
 SOLVE_WALL_TIME = 60.0
 #: IPOPT's iteration cap of one tray-level solve: most solves take under 400 iterations; 3000
-#: let a hopeless solve run 47 s. Known cost (release property profile, left open): a steep
-#: downward line with a very slender object needs 1513 iterations for its optimum, and at this
-#: cap the plan falls back to the S-curve (2.3x slower, still reported optimal). Raising the cap
-#: to 3000 fixed that case but broke a looser-limit property case of the ci profile.
+#: let a hopeless solve run 47 s. Known cost (release property profile): a steep downward line
+#: with a very slender object needed 1513 iterations for its optimum; at this cap the plan
+#: falls back to the level-tray optimum, which :mod:`toptray.planners.optimal` labels FEASIBLE
+#: (not shown optimal) unless the tilted problem converges from it.
 MAX_ITER = 1000
 
 
@@ -325,7 +326,7 @@ class TrayOCP:
         opts.update(dict(options))
         self.solver = ca.nlpsol("tray_ocp", solver, nlp, opts)
         self._nlp, self._opts = nlp, opts
-        self._warm_solver = None
+        self._warm_solver = self._robust_solver = None
         self.build_time = time.perf_counter() - t0
         stride = NXS + NUS
         self._xi = np.array([k * stride + np.arange(NXS) for k in range(K + 1)])
@@ -452,7 +453,7 @@ class TrayOCP:
         first solve did not converge (measured on a 1 m line 83 deg downwards, r = 1 mm,
         h = 0.24 m, v_max 0.06 m/s: the adaptive update stopped at the iteration cap from every
         start, the monotone one converged in 181 iterations). Built on first use."""
-        if getattr(self, "_robust_solver", None) is None:
+        if self._robust_solver is None:
             self._robust_solver = solver_variant("tray_ocp_robust", self._nlp, self._opts, ROBUST_OPTIONS) \
                 if self.solver_name == "ipopt" else self.solver
         return self._robust_solver

@@ -42,7 +42,7 @@ import casadi as ca
 import numpy as np
 
 from ..model import Cylinder
-from ..ocp import WARM_START_OPTIONS, scaled_solve, solver_variant
+from ..ocp import ROBUST_OPTIONS, WARM_START_OPTIONS, scaled_solve, solver_variant
 from ..physics import contact_state
 from .casadi_dynamics import robot_functions
 
@@ -269,7 +269,7 @@ class RobotOCP:
         """IPOPT with the monotone barrier update (mu_init 0.1): the fallback of a failed solve."""
         if getattr(self, "_robust_solver", None) is None:
             self._robust_solver = solver_variant("robot_ocp_robust", self._nlp, self._opts,
-                                                 {"ipopt.mu_strategy": "monotone", "ipopt.mu_init": 0.1})
+                                                 ROBUST_OPTIONS)
         return self._robust_solver
 
     def solve(self, params, lbx, ubx, end_position, w0, lam=None, velocity_scale: float = 1.0, robust: bool = False,
