@@ -104,3 +104,41 @@ def test_robot_plan_replayed_through_the_joints_gives_the_cartesian_verdict(tmp_
     for extra in ([], ["--robot", "panda"]):
         code, out, err = run(["verify", str(out_csv), "--radius", "0.005", "--height", "0.2", "--json", *extra], capsys)
         assert code == 3 and json.loads(out)["verdict"] == "tipped"
+
+
+def test_consistent_joint_guess_is_an_exact_chain_ending_at_rest():
+    """The warm start's joint states are the exact cubics of its jerks (integrated here by
+    JerkSegments, not by the code under test) and end at rest at the last IK position; an IK
+    guess that already is such a chain is returned unchanged."""
+    from toptray.piecewise import JerkSegments
+    from toptray.planners.robot_optimal import consistent_joint_guess
+
+    rng = np.random.default_rng(3)
+    h = np.array([0.01, 0.0, 0.1, 0.2, 0.05, 0.0, 0.15])  # zero-length intervals occur in the mesh
+    n = h.size + 1
+    Q, DQ, DDQ = rng.normal(size=(n, 7)), rng.normal(size=(n, 7)), rng.normal(size=(n, 7))
+    q, dq, ddq, jerk = consistent_joint_guess(h, Q, DQ, DDQ)
+    nodes = np.concatenate([[True], h > 0])  # JerkSegments drops zero-length intervals
+    for j in range(7):
+        chain = JerkSegments.from_jerks(h, jerk[:, j], x0=Q[0, j])
+        # 1e-12: round-off of sums of O(1) terms over 7 intervals
+        np.testing.assert_allclose(q[nodes, j], chain.x, atol=1e-12)
+        np.testing.assert_allclose(dq[nodes, j], chain.v, atol=1e-12)
+        np.testing.assert_allclose(ddq[nodes, j], chain.a, atol=1e-12)
+    np.testing.assert_allclose(q[-1], Q[-1], atol=1e-12)
+    np.testing.assert_allclose(dq[-1], 0.0, atol=1e-12)
+    np.testing.assert_allclose(ddq[-1], 0.0, atol=1e-12)
+
+    # a rest-to-rest chain: jerks with zero end velocity and acceleration (projected)
+    j0 = rng.normal(size=h.size)
+    rem = np.cumsum(h[::-1])[::-1] - h
+    A = np.vstack([h**2 / 2 + h * rem, h])
+    j0 -= np.linalg.pinv(A) @ (A @ j0)
+    chain = JerkSegments.from_jerks(h, j0, x0=0.3)
+    keep = np.concatenate([[0], np.cumsum(h > 0)])  # node k -> break index
+    Qc, Vc, Ac = (np.repeat(getattr(chain, a)[keep][:, None], 7, axis=1) for a in ("x", "v", "a"))
+    q, dq, ddq, jerk = consistent_joint_guess(h, Qc, Vc, Ac)
+    # measured 7e-14 and 2e-9: the jerks are the fitted states' round-off amplified by the
+    # least-squares system's conditioning (intervals from 0.01 s to 0.2 s); a wrong fit is off by O(1)
+    np.testing.assert_allclose(q, Qc, atol=1e-10)
+    np.testing.assert_allclose(jerk[h > 0], np.repeat(j0[h > 0][:, None], 7, axis=1), atol=1e-6)

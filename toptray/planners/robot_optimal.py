@@ -12,7 +12,9 @@ Procedure:
 3. **Warm start.** The tray-level optimum of the same task (:mod:`toptray.planners.optimal`)
    gives the mesh (its interval lengths; the cruise split into ``n_cruise`` parts) and, at every
    node, the tray pose and its derivatives; 6D IK gives q, least squares on the frame Jacobian
-   give q' and q'' (drift from numeric Pinocchio's classical acceleration).
+   give q' and q'' (drift from numeric Pinocchio's classical acceleration). The joint jerks are
+   then fitted so that the guess is an exact constant-jerk chain from rest to rest near those
+   node states (:func:`consistent_joint_guess`): the NLP starts with closed collocation gaps.
 4. **Solve** the robot NLP (:mod:`toptray.robot.ocp`), then **check at 1 kHz and tighten** as the
    tray-level planner does: the contact margin, the Cartesian limits and the torque limits
    (``torque_scale``) and the joint velocity limits (``velocity_scale``) are divided by their
@@ -127,9 +129,53 @@ def _warm_start(robot, tray_traj, durations, q_seed):
         rhs = np.concatenate([smp.acceleration[k] - A0.linear, smp.alpha[k] - A0.angular])
         Q[k], DQ[k], DDQ[k] = q, dq, np.linalg.lstsq(J, rhs, rcond=1e-9)[0]
     Q[0], DQ[0], DDQ[0], DQ[-1], DDQ[-1] = q_seed, 0.0, 0.0, 0.0, 0.0
-    with np.errstate(divide="ignore", invalid="ignore"):
-        jerk = np.where(durations[:, None] > 0, np.diff(DDQ, axis=0) / durations[:, None], 0.0)
-    return Q, DQ, DDQ, jerk
+    return consistent_joint_guess(durations, Q, DQ, DDQ)
+
+
+#: (w_v, w_a) of :func:`consistent_joint_guess`: the joint-velocity and joint-acceleration
+#: residuals count with (w_v T)^2 and (w_a T^2)^2 against the positions'. Measured on the paper's experiment (IPOPT iterations of the first robot solve):
+#: the IK node states as they are (inconsistent with the cubics) 211; weights 1, 1: 143;
+#: 0.1, 0.01: 106, the same optimum to 2e-8 relative; 10, 100: 129, and a worse local optimum.
+GUESS_WEIGHTS = (0.1, 0.01)
+
+
+def consistent_joint_guess(durations, Q, DQ, DDQ, weights=GUESS_WEIGHTS):
+    r"""Joint states that satisfy the NLP's dynamics exactly, close to the IK node states.
+
+    The IK states (Q, DQ, DDQ) at the K + 1 nodes are not the exact cubics of any constant jerk
+    per interval: used as they are, the collocation gaps start at up to 0.06 of their scale and
+    the solver spends its first iterations closing them. Per joint, the jerks j (one per
+    interval of ``durations`` h) minimise
+
+    .. math::
+
+        \sum_k (q_k(j) - Q_k)^2 + (w_v T)^2 (\dot q_k(j) - DQ_k)^2 + (w_a T^2)^2 (\ddot q_k(j) - DDQ_k)^2
+
+    over the states of the exact chain integrated from (Q_0, 0, 0) (T the duration, (w_v, w_a)
+    = ``weights``), subject to ending at (Q_K, 0, 0). The node states are linear in j, so this is
+    one equality-constrained least-squares problem per joint. Returns (Q, DQ, DDQ, jerk) of that
+    chain."""
+    h = np.asarray(durations, dtype=float)
+    K, n = h.size, h.size + 1
+    # states at node k of a unit jerk on interval i (zero before it): with d = t_k - t_{i+1} >= 0,
+    # a = h_i, v = h_i^2 / 2 + h_i d, x = h_i^3 / 6 + h_i^2 d / 2 + h_i d^2 / 2
+    t = np.concatenate([[0.0], np.cumsum(h)])
+    on = np.arange(n)[:, None] >= np.arange(1, K + 1)[None, :]
+    d = np.where(on, t[:, None] - t[None, 1:], 0.0)
+    acc = np.where(on, h[None, :], 0.0)
+    vel = np.where(on, h**2 / 2 + h * d, 0.0)
+    pos = np.where(on, h**3 / 6 + h**2 * d / 2 + h * d**2 / 2, 0.0)
+    basis = np.vstack([pos, vel, acc])  # (3 (K + 1), K)
+    T = float(t[-1])
+    w = np.concatenate([np.ones(n), np.full(n, weights[0] * T), np.full(n, weights[1] * T * T)])
+    A = basis * w[:, None]
+    E = basis[[n - 1, 2 * n - 1, 3 * n - 1]]
+    kkt = np.block([[A.T @ A, E.T], [E, np.zeros((3, 3))]])
+    target = np.vstack([Q - Q[0], DQ, DDQ]) * w[:, None]
+    ends = np.vstack([Q[-1] - Q[0], np.zeros((2, Q.shape[1]))])
+    jerk = np.linalg.lstsq(kkt, np.vstack([A.T @ target, ends]), rcond=None)[0][:K]
+    states = basis @ jerk
+    return Q[0] + states[:n], states[n:2 * n], states[2 * n:], jerk
 
 
 def joint_ratios(robot, durations, Q, DQ, DDQ, jerk) -> dict:
