@@ -142,3 +142,28 @@ def test_consistent_joint_guess_is_an_exact_chain_ending_at_rest():
     # least-squares system's conditioning (intervals from 0.01 s to 0.2 s); a wrong fit is off by O(1)
     np.testing.assert_allclose(q, Qc, atol=1e-10)
     np.testing.assert_allclose(jerk[h > 0], np.repeat(j0[h > 0][:, None], 7, axis=1), atol=1e-6)
+
+
+def test_stagewise_derivatives_equal_casadis_derivatives_of_the_whole_nlp():
+    """The robot NLP's Hessian and Jacobian are assembled by hand from per-stage functions
+    (toptray.robot.ocp.stagewise_hessian, stagewise_jacobian); the reference is CasADi's own
+    automatic differentiation of the whole NLP graph, on a small mesh with one interior point,
+    at seeded random points (multipliers of both signs, an objective factor != 1)."""
+    from toptray.robot.ocp import RobotOCP
+    from toptray.robot.panda import load_panda
+
+    rob = load_panda(Cylinder(0.008, 0.2))
+    mine, ref = (RobotOCP(rob, N=2, interior=1, n_cruise=1, hessian=h) for h in ("stagewise", "auto"))
+    rng = np.random.default_rng(7)
+    for _ in range(3):
+        w = rng.normal(size=ref.nw)
+        p = rng.uniform(0.1, 1.0, size=ref._nlp["p"].shape[0])
+        lam_f, lam_g = rng.uniform(0.1, 2.0), rng.normal(size=ref.ng)
+        H = [o.solver.get_function("nlp_hess_l")(w, p, lam_f, lam_g) for o in (mine, ref)]
+        (g1, J1), (g0, J0) = (o.solver.get_function("nlp_jac_g")(w, p) for o in (mine, ref))
+        # the same sparsity, and the same values to rounding: entries span ~15 decades at random
+        # points (inverse powers of the limits), so relative to the largest entry; measured 4e-16
+        for a, b in ((H[0], H[1]), (J1, J0)):
+            assert a.sparsity().is_equal(b.sparsity())
+            assert np.max(np.abs(a.full() - b.full())) <= 1e-13 * np.max(np.abs(b.full()))
+        assert np.max(np.abs(np.array(g1) - np.array(g0))) == 0.0
