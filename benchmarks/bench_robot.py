@@ -8,6 +8,10 @@
    NLP variables and iterations; the tray-level optimum's time of the same run for the ratio.
 2. Four lines: robot T* next to the tray-level T* (same mesh size), how much slower, and the
    constraints that bind (1 kHz ratio to the limit >= 0.999).
+3. Cost of one call of the NLP's Hessian and Jacobian: assembled from per-stage functions (the
+   default) against CasADi's derivatives of the whole NLP graph, medians over repeats at a
+   seeded random point (the evaluation of the expression graphs does not depend on the values),
+   ratio in the same run.
 """
 
 from __future__ import annotations
@@ -20,6 +24,10 @@ import time
 import numpy as np
 
 from toptray import plan
+from toptray.planners.optimal import DEFAULT_INTERIOR
+from toptray.planners.robot_optimal import DEFAULT_ROBOT_N, N_CRUISE
+from toptray.robot.ocp import NP, RobotOCP, get_robot_ocp
+from toptray.robot.panda import DEFAULT_TRAY_OFFSET
 from toptray.check import binding_constraints
 from toptray.model import PAPER_DELTA, Cylinder, Task
 
@@ -68,7 +76,33 @@ def main(argv=None) -> int:
         T0 = r.info["tray_level_duration"]
         print(f"   {name:30s} {T0:8.4f} {r.duration:9.4f} {100 * (r.duration / T0 - 1):+6.1f}%  {r.status.value:9s} "
               f"{', '.join(binding_constraints(r.check.metrics, line)) or 'none'}  ({dt:.0f} s)")
+
+    print(f"\n3. one call of the derivatives, paper experiment (median of {max(reps, 5) * 4})")
+    shape = (DEFAULT_ROBOT_N, DEFAULT_INTERIOR, N_CRUISE)
+    stagewise = get_robot_ocp((task.body, DEFAULT_TRAY_OFFSET), *shape, "ipopt")
+    whole = RobotOCP(stagewise.robot, *shape, hessian="auto")
+    rng = np.random.default_rng(0)
+    w, p, lam_g = rng.normal(size=stagewise.nw), rng.uniform(0.1, 1.0, size=NP), rng.normal(size=stagewise.ng)
+    times = {}
+    for name, ocp in (("CasADi, whole NLP", whole), ("stage-wise (default)", stagewise)):
+        hess, jac = (ocp.solver.get_function(f) for f in ("nlp_hess_l", "nlp_jac_g"))
+        times[name] = (median_call(lambda: hess(w, p, 1.0, lam_g), max(reps, 5) * 4),
+                       median_call(lambda: jac(w, p), max(reps, 5) * 4))
+    base = times["CasADi, whole NLP"]
+    for name, (th, tj) in times.items():
+        print(f"   {name:22s} Hessian {1e3 * th:6.1f} ms ({th / base[0]:.2f})  Jacobian {1e3 * tj:6.1f} ms ({tj / base[1]:.2f})")
     return 0
+
+
+def median_call(fn, repeats: int) -> float:
+    """Median wall time of ``fn()`` [s] over ``repeats`` calls after one untimed call."""
+    fn()
+    out = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        fn()
+        out.append(time.perf_counter() - t0)
+    return statistics.median(out)
 
 
 if __name__ == "__main__":

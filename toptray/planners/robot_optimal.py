@@ -41,9 +41,10 @@ from .optimal import DEFAULT_INTERIOR, MAX_ROUNDS, TIGHTEN_TARGET, plan_optimal
 #: 0.1 mm is the Panda's pose repeatability (Franka datasheet: +-0.1 mm)
 LINE_TOL = 1e-4
 N_CRUISE = 4
-#: intervals per phase of the robot NLP: its Hessian costs ~3 ms per stage (RNEA, its
-#: directional derivative and the frame kinematics), so a coarser mesh than the tray-level
-#: problem's 15; the tray-level comparison in the results uses the same N
+#: intervals per phase of the robot NLP: its Hessian costs ~1 ms per stage (RNEA, its
+#: directional derivative and the frame kinematics, assembled stage-wise; 2.5 ms through
+#: CasADi's derivatives of the whole graph), so a coarser mesh than the tray-level problem's
+#: 15; the tray-level comparison in the results uses the same N
 DEFAULT_ROBOT_N = 6
 REACH_POINTS = 41
 #: a joint closer than this to a position limit along the line [rad] is reported as blocking
