@@ -10,14 +10,13 @@ from __future__ import annotations
 
 import argparse
 import math
-import statistics
 import sys
-import time
 
 import numpy as np
 
 from toptray import Cylinder, Task, plan
 from toptray.api import PLANNERS
+from toptray.bench.solver import median_time
 
 LINES = {
     "paper experiment (0.5 m, +22.5 deg)": (0.5 * math.cos(math.pi / 8), 0.0, 0.5 * math.sin(math.pi / 8)),
@@ -26,16 +25,6 @@ LINES = {
     "sideways up, 0.5 m": (0.25, 0.25, 0.35),
     "vertical up 0.4 m": (0.0, 0.0, 0.4),
 }
-
-
-def median_time(fn, repeats: int) -> float:
-    fn()  # warm up (imports, caches)
-    times = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t0)
-    return statistics.median(times)
 
 
 def main(argv=None) -> int:

@@ -24,6 +24,7 @@ import time
 import numpy as np
 
 from toptray import plan
+from toptray.bench.solver import median_time
 from toptray.planners.optimal import DEFAULT_INTERIOR
 from toptray.planners.robot_optimal import DEFAULT_ROBOT_N, N_CRUISE
 from toptray.robot.ocp import NP, RobotOCP, get_robot_ocp
@@ -86,23 +87,13 @@ def main(argv=None) -> int:
     times = {}
     for name, ocp in (("CasADi, whole NLP", whole), ("stage-wise (default)", stagewise)):
         hess, jac = (ocp.solver.get_function(f) for f in ("nlp_hess_l", "nlp_jac_g"))
-        times[name] = (median_call(lambda: hess(w, p, 1.0, lam_g), max(reps, 5) * 4),
-                       median_call(lambda: jac(w, p), max(reps, 5) * 4))
+        times[name] = (median_time(lambda: hess(w, p, 1.0, lam_g), max(reps, 5) * 4),
+                       median_time(lambda: jac(w, p), max(reps, 5) * 4))
     base = times["CasADi, whole NLP"]
     for name, (th, tj) in times.items():
         print(f"   {name:22s} Hessian {1e3 * th:6.1f} ms ({th / base[0]:.2f})  Jacobian {1e3 * tj:6.1f} ms ({tj / base[1]:.2f})")
     return 0
 
-
-def median_call(fn, repeats: int) -> float:
-    """Median wall time of ``fn()`` [s] over ``repeats`` calls after one untimed call."""
-    fn()
-    out = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        fn()
-        out.append(time.perf_counter() - t0)
-    return statistics.median(out)
 
 
 if __name__ == "__main__":

@@ -33,6 +33,18 @@ def solver_cases(quick: bool):
     return cases
 
 
+def median_time(fn, repeats: int) -> float:
+    """Median wall time [s] of ``fn()`` over ``repeats`` calls, after one untimed call (imports,
+    caches)."""
+    fn()
+    times = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - t0)
+    return statistics.median(times)
+
+
 def timed_plans(task, repeats: int, **opts):
     """(last result, median NLP time [s], median whole-plan time [s]) of ``repeats`` optimal plans."""
     from .. import plan
