@@ -81,7 +81,7 @@ def main(argv=None) -> int:
     print(f"\n3. one call of the derivatives, paper experiment (median of {max(reps, 5) * 4})")
     shape = (DEFAULT_ROBOT_N, DEFAULT_INTERIOR, N_CRUISE)
     stagewise = get_robot_ocp((task.body, DEFAULT_TRAY_OFFSET), *shape, "ipopt")
-    whole = RobotOCP(stagewise.robot, *shape, hessian="auto")
+    whole = RobotOCP(stagewise.robot, *shape, derivatives="auto")
     rng = np.random.default_rng(0)
     w, p, lam_g = rng.normal(size=stagewise.nw), rng.uniform(0.1, 1.0, size=NP), rng.normal(size=stagewise.ng)
     times = {}

@@ -153,7 +153,7 @@ def test_stagewise_derivatives_equal_casadis_derivatives_of_the_whole_nlp():
     from toptray.robot.panda import load_panda
 
     rob = load_panda(Cylinder(0.008, 0.2))
-    mine, ref = (RobotOCP(rob, N=2, interior=1, n_cruise=1, hessian=h) for h in ("stagewise", "auto"))
+    mine, ref = (RobotOCP(rob, N=2, interior=1, n_cruise=1, derivatives=d) for d in ("stagewise", "auto"))
     rng = np.random.default_rng(7)
     for _ in range(3):
         w = rng.normal(size=ref.nw)

@@ -38,7 +38,7 @@ from one Hessian and one Jacobian per stage (:func:`stagewise_hessian`,
 Jacobian block bidiagonal, and evaluating the stage functions directly costs 22 ms and 7 ms
 per call on the paper's experiment (N = 6, 22 stages) where CasADi's derivatives of the whole
 MX graph cost 55 ms and 24 ms. The values are the same to rounding (tested against CasADi's);
-``hessian="auto"`` uses CasADi's.
+``derivatives="auto"`` uses CasADi's.
 """
 
 from __future__ import annotations
@@ -154,9 +154,9 @@ class RobotOCP:
     """The transcribed robot-level NLP for one robot model and mesh shape."""
 
     def __init__(self, robot, N: int = 15, interior: int = 2, n_cruise: int = 4, solver: str = "ipopt", options: tuple = (),
-                 hessian: str = "stagewise"):
-        if hessian not in ("stagewise", "auto"):
-            raise ValueError(f"unknown Hessian {hessian!r}")
+                 derivatives: str = "stagewise"):
+        if derivatives not in ("stagewise", "auto"):
+            raise ValueError(f"unknown derivatives {derivatives!r}")
         t0 = time.perf_counter()
         self.robot, self.N, self.interior, self.n_cruise, self.solver_name = robot, N, interior, n_cruise, solver
         self.blocks = robot_blocks(N, n_cruise)
@@ -258,7 +258,7 @@ class RobotOCP:
         if solver == "ipopt":
             opts = {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes", "ipopt.tol": 1e-8,
                     "ipopt.constr_viol_tol": 1e-9, "ipopt.max_iter": 1000, "ipopt.mu_strategy": "adaptive"}
-            if hessian == "stagewise":
+            if derivatives == "stagewise":
                 opts["hess_lag"] = stagewise_hessian(step, stage_path, final, K, REG_ROBOT)
                 opts["jac_g"] = stagewise_jacobian(step, stage_path, final, K, wv, P, G)
         elif solver == "fatrop":
