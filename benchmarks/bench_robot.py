@@ -25,12 +25,12 @@ import numpy as np
 
 from toptray import plan
 from toptray.bench.solver import median_time
+from toptray.check import binding_constraints
+from toptray.model import PAPER_DELTA, Cylinder, Task
 from toptray.planners.optimal import DEFAULT_INTERIOR
 from toptray.planners.robot_optimal import DEFAULT_ROBOT_N, N_CRUISE
 from toptray.robot.ocp import NP, RobotOCP, get_robot_ocp
 from toptray.robot.panda import DEFAULT_TRAY_OFFSET
-from toptray.check import binding_constraints
-from toptray.model import PAPER_DELTA, Cylinder, Task
 
 LINES = {
     "paper (0.5 m, +22.5 deg)": PAPER_DELTA,
@@ -93,7 +93,6 @@ def main(argv=None) -> int:
     for name, (th, tj) in times.items():
         print(f"   {name:22s} Hessian {1e3 * th:6.1f} ms ({th / base[0]:.2f})  Jacobian {1e3 * tj:6.1f} ms ({tj / base[1]:.2f})")
     return 0
-
 
 
 if __name__ == "__main__":
