@@ -5,11 +5,13 @@
 1. Solve time of the robot-level plan of the paper's experiment (0.5 m at +22.5 deg,
    r = 8 mm, from the ready configuration): median over repeats of the NLP time (all rounds)
    and of the whole plan (tray-level warm start, IK, NLP, 1 kHz checks), with the number of
-   NLP variables and iterations; the tray-level optimum's time of the same run for the ratio.
+   NLP variables and iterations; the tray-level optimum's time of the same run for the ratio;
+   once with the stage derivatives evaluated by CasADi (the default), once compiled
+   (``compile=True``; the first build compiles unless the cache has them).
 2. Four lines: robot T* next to the tray-level T* (same mesh size), how much slower, and the
    constraints that bind (1 kHz ratio to the limit >= 0.999).
 3. Cost of one call of the NLP's Hessian and Jacobian: assembled from per-stage functions (the
-   default) against CasADi's derivatives of the whole NLP graph, medians over repeats at a
+   default; and compiled) against CasADi's derivatives of the whole NLP graph, medians over repeats at a
    seeded random point (the evaluation of the expression graphs does not depend on the values),
    ratio in the same run.
 """
@@ -49,18 +51,24 @@ def main(argv=None) -> int:
     task = Task(np.array(PAPER_DELTA), Cylinder(0.008, 0.2))
 
     print(f"1. robot-level plan of the paper's experiment (median of {reps}; the NLP is built once first)")
-    plan(task, "optimal", robot="panda", max_rounds=0)  # build the NLP (not timed)
-    nlp, total, res = [], [], None
-    for _ in range(reps):
+    res = None
+    for compile_ in (False, True):
         t0 = time.perf_counter()
-        res = plan(task, "optimal", robot="panda")
-        total.append(time.perf_counter() - t0)
-        nlp.append(res.info["solve_time_nlp"])
-    i = res.info
-    print(f"   NLP {statistics.median(nlp):.2f} s, whole plan {statistics.median(total):.2f} s "
-          f"(target <= 2 s, stretch <= 0.5 s); {i['n_variables']} variables, {i['n_constraints']} constraints, "
-          f"{i['iterations']} iterations over {len(i['rounds'])} solves; kinematics: {i['kinematics_backend']}")
-    print(f"   T* robot {res.duration:.4f} s, tray-level {i['tray_level_duration']:.4f} s; status {res.status.value}")
+        plan(task, "optimal", robot="panda", max_rounds=0, compile=compile_)  # build the NLP (not timed)
+        build = time.perf_counter() - t0
+        nlp, total = [], []
+        for _ in range(reps):
+            t0 = time.perf_counter()
+            r = plan(task, "optimal", robot="panda", compile=compile_)
+            total.append(time.perf_counter() - t0)
+            nlp.append(r.info["solve_time_nlp"])
+        res = res or r
+        i = r.info
+        print(f"   derivatives {i['derivatives']:9s}: NLP {statistics.median(nlp):.2f} s, whole plan {statistics.median(total):.2f} s "
+              f"(target <= 2 s, stretch <= 0.5 s); {i['n_variables']} variables, {i['n_constraints']} constraints, "
+              f"{i['iterations']} iterations over {len(i['rounds'])} solves; first plan incl. build {build:.0f} s")
+        print(f"   T* robot {r.duration:.4f} s, tray-level {i['tray_level_duration']:.4f} s; status {r.status.value}; "
+              f"kinematics: {i['kinematics_backend']}")
 
     print("\n2. robot against tray-level optimum (N = 6 both)")
     print(f"   {'line':30s} {'tray T*':>8s} {'robot T*':>9s} {'slower':>7s}  status    binds")
@@ -85,7 +93,8 @@ def main(argv=None) -> int:
     rng = np.random.default_rng(0)
     w, p, lam_g = rng.normal(size=stagewise.nw), rng.uniform(0.1, 1.0, size=NP), rng.normal(size=stagewise.ng)
     times = {}
-    for name, ocp in (("CasADi, whole NLP", whole), ("stage-wise (default)", stagewise)):
+    compiled = get_robot_ocp((task.body, DEFAULT_TRAY_OFFSET), *shape, "ipopt", "compiled")
+    for name, ocp in (("CasADi, whole NLP", whole), ("stage-wise (default)", stagewise), ("stage-wise, compiled", compiled)):
         hess, jac = (ocp.solver.get_function(f) for f in ("nlp_hess_l", "nlp_jac_g"))
         times[name] = (median_time(lambda: hess(w, p, 1.0, lam_g), max(reps, 5) * 4),
                        median_time(lambda: jac(w, p), max(reps, 5) * 4))

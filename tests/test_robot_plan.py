@@ -84,6 +84,7 @@ def test_unreachable_line_exit_3_with_the_place(tmp_path, capsys):
         (["--robot", "panda", "--start", "0", "0", "0"], "--start does not apply"),
         (["--robot", "kuka"], "invalid choice: 'kuka'"),
         (["--robot", "panda", "--tray-offset", "-0.1"], "tray offset must be in [0, 0.5] m, got -0.1"),
+        (["--compile"], "--compile apply to --robot panda"),
     ],
 )
 def test_robot_bad_input_exit_2(args, needle, capsys):
@@ -167,3 +168,73 @@ def test_stagewise_derivatives_equal_casadis_derivatives_of_the_whole_nlp():
             assert a.sparsity().is_equal(b.sparsity())
             assert np.max(np.abs(a.full() - b.full())) <= 1e-13 * np.max(np.abs(b.full()))
         assert np.max(np.abs(np.array(g1) - np.array(g0))) == 0.0
+
+
+@pytest.mark.slow
+def test_compiled_derivatives_equal_the_stagewise_ones_and_load_from_the_cache(tmp_path, monkeypatch):
+    """derivatives="compiled": the stage Hessian and Jacobian compiled with the system's C
+    compiler give the values of CasADi's own evaluation of the same functions; a second build
+    loads the cached libraries without calling the compiler (CC set to a missing program)."""
+    from toptray.robot.ocp import RobotOCP
+    from toptray.robot.panda import load_panda
+
+    monkeypatch.setenv("TOPTRAY_CACHE", str(tmp_path))
+    rob = load_panda(Cylinder(0.008, 0.2))
+    # interior=0: the smallest stage functions (node rows only), the quickest compile (~40 s)
+    ref = RobotOCP(rob, N=2, interior=0, n_cruise=1, derivatives="stagewise")
+    fresh = RobotOCP(rob, N=2, interior=0, n_cruise=1, derivatives="compiled")
+    assert len(list(tmp_path.glob("*.so"))) == 2
+    monkeypatch.setenv("CC", str(tmp_path / "no-such-compiler"))
+    cached = RobotOCP(rob, N=2, interior=0, n_cruise=1, derivatives="compiled")
+    rng = np.random.default_rng(3)
+    w, p = rng.normal(size=ref.nw), rng.uniform(0.1, 1.0, size=ref._nlp["p"].shape[0])
+    lam_f, lam_g = 0.9, rng.normal(size=ref.ng)
+    H0 = ref.solver.get_function("nlp_hess_l")(w, p, lam_f, lam_g).full()
+    J0 = ref.solver.get_function("nlp_jac_g")(w, p)[1].full()
+    for o in (fresh, cached):
+        H = o.solver.get_function("nlp_hess_l")(w, p, lam_f, lam_g).full()
+        J = o.solver.get_function("nlp_jac_g")(w, p)[1].full()
+        # the same operations in C instead of CasADi's virtual machine: rounding only, relative
+        # to the largest entry (entries span ~15 decades at random points)
+        assert np.max(np.abs(H - H0)) <= 1e-13 * np.max(np.abs(H0))
+        assert np.max(np.abs(J - J0)) <= 1e-13 * np.max(np.abs(J0))
+
+
+def test_a_missing_compiler_is_named(tmp_path, monkeypatch):
+    import casadi as ca
+
+    from toptray.robot.compiled import CompileError, compiled
+
+    monkeypatch.setenv("TOPTRAY_CACHE", str(tmp_path))
+    monkeypatch.setenv("CC", str(tmp_path / "no-such-compiler"))
+    x = ca.SX.sym("x")
+    with pytest.raises(CompileError, match="no-such-compiler"):
+        compiled([ca.Function("square", [x], [x * x])])
+
+
+@pytest.mark.slow
+def test_cli_compile_flag_reaches_the_robot_nlp(monkeypatch, capsys):
+    """--compile builds the robot NLP with derivatives="compiled". The compiler itself is
+    replaced by a spy that returns the functions unchanged (the compiled values are tested
+    above), so this checks the wiring and that the plan still passes both checks."""
+    import toptray.robot.ocp as robot_ocp
+
+    calls = []
+    monkeypatch.setattr(robot_ocp, "compiled", lambda fns: calls.append([f.name() for f in fns]) or list(fns))
+    robot_ocp.get_robot_ocp.cache_clear()
+    try:
+        code, out, err = run(["plan", "--robot", "panda", "--compile", "--json"], capsys)
+    finally:
+        robot_ocp.get_robot_ocp.cache_clear()  # no NLP built with the spy outlives the test
+    assert code == 0, err
+    obj = json.loads(out)
+    assert obj["check_passed"] and obj["info"]["derivatives"] == "compiled"
+    assert calls == [["stage_hess", "stage_jac"]]
+
+
+def test_cli_compile_without_a_compiler_exit_2(tmp_path, monkeypatch, capsys):
+    monkeypatch.setenv("TOPTRAY_CACHE", str(tmp_path))
+    monkeypatch.setenv("CC", str(tmp_path / "no-such-compiler"))
+    code, out, err = run(["plan", "--robot", "panda", "--compile"], capsys)
+    assert code == 2 and out == ""
+    assert "needs a working C compiler" in err and "no-such-compiler" in err and err.count("\n") == 1

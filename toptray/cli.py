@@ -138,6 +138,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="start configuration [rad], the tray level (default: the ready configuration with the tray level)")
     g.add_argument("--tray-offset", type=float, default=None, metavar="D", dest="tray_offset",
                    help="distance of the object's base centre above the flange along its axis [m] (default 0.05)")
+    g.add_argument("--compile", action="store_true",
+                   help="evaluate the robot NLP's stage derivatives as compiled C (needs a C compiler; the first plan for "
+                   "an object compiles for about a minute and a half, later ones load from $TOPTRAY_CACHE or ~/.cache/toptray)")
 
     pc = sub.add_parser("check", help="check a trajectory CSV independently (finite differences of its poses)",
                         formatter_class=argparse.RawDescriptionHelpFormatter,
@@ -264,8 +267,8 @@ def _cmd_plan(args) -> int:
     _check_writable("--out", args.out)
     _check_writable("--plot", args.plot)
     options = {}
-    if args.robot is None and (args.start_q is not None or args.tray_offset is not None):
-        raise InvalidInput("--start-q and --tray-offset apply to --robot panda")
+    if args.robot is None and (args.start_q is not None or args.tray_offset is not None or args.compile):
+        raise InvalidInput("--start-q, --tray-offset and --compile apply to --robot panda")
     if args.robot is not None:
         if args.method != "optimal":
             raise InvalidInput(f"--robot needs --method optimal, not {args.method!r}")
@@ -287,6 +290,8 @@ def _cmd_plan(args) -> int:
             options.update(robot=args.robot, start_q=args.start_q)
             if args.tray_offset is not None:
                 options["tray_offset"] = args.tray_offset
+            if args.compile:
+                options["compile"] = True
     elif args.no_tilt or args.mesh is not None or args.solver != "ipopt" or args.warm_start != "paper" or args.time_limit is not None:
         raise InvalidInput(f"--no-tilt, --solver, --warm-start, --mesh and --time-limit apply to --method optimal, "
                            f"not {args.method!r}")

@@ -31,6 +31,7 @@ import numpy as np
 from ..check import check_samples, excess_ratios
 from ..errors import Infeasible, InvalidInput
 from ..model import Task
+from ..robot.compiled import CompileError
 from ..robot.ik import joint_limit_margin, solve_ik, solve_ik_pose, tray_pose
 from ..robot.ocp import NJ, get_robot_ocp
 from ..robot.panda import DEFAULT_TRAY_OFFSET, load_panda, ready_configuration
@@ -229,8 +230,9 @@ def _reference_for_robot(rob, task, q0, tray_traj, N, n_cruise, interior, solver
 
 def plan_robot(task: Task, *, robot="panda", start_q=None, tray_offset: float = DEFAULT_TRAY_OFFSET, N: int = DEFAULT_ROBOT_N,
                interior: int = DEFAULT_INTERIOR, n_cruise: int = N_CRUISE, solver: str = "ipopt",
-               warm_start: str = "paper", tilt: bool = True, max_rounds: int = MAX_ROUNDS):
+               warm_start: str = "paper", tilt: bool = True, max_rounds: int = MAX_ROUNDS, compile: bool = False):
     """Time-optimal joint plan of the Panda for ``task`` (see the module docstring).
+    ``compile``: the NLP's stage derivatives as compiled C (:mod:`toptray.robot.compiled`).
     Returns (JointTrajectory, info); ``info["start"]`` is the actual start point of R."""
     if robot != "panda":
         raise InvalidInput(f"unknown robot {robot!r} (choose from panda)")
@@ -247,7 +249,10 @@ def plan_robot(task: Task, *, robot="panda", start_q=None, tray_offset: float = 
     reachability(rob, task, q0)
 
     tray_traj, tray_info = plan_optimal(task, N=N, interior=interior, solver=solver, warm_start=warm_start, tilt=tilt)
-    ocp = get_robot_ocp((task.body, tray_offset), N, interior, n_cruise, solver)
+    try:
+        ocp = get_robot_ocp((task.body, tray_offset), N, interior, n_cruise, solver, "compiled" if compile else "stagewise")
+    except CompileError as exc:
+        raise InvalidInput(f"compiling the robot NLP's derivatives needs a working C compiler: {exc}") from exc
     guess = _reference_for_robot(rob, task, q0, tray_traj, N, n_cruise, interior, solver, warm_start, tilt)
     durations, layout_ok, (Q, DQ, DDQ, jerk), guess_limits = guess
     X0 = np.column_stack([Q, DQ, DDQ, np.append(durations, durations[-1])])
@@ -315,6 +320,7 @@ def plan_robot(task: Task, *, robot="panda", start_q=None, tray_offset: float = 
     info = {
         "robot": "panda",
         "kinematics_backend": ocp.backend,
+        "derivatives": ocp.derivatives,
         "solver": solver,
         "return_status": rounds[-1]["status"],
         "optimal": bool(rounds[-1]["success"]),

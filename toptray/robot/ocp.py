@@ -38,7 +38,8 @@ from one Hessian and one Jacobian per stage (:func:`stagewise_hessian`,
 Jacobian block bidiagonal, and evaluating the stage functions directly costs 22 ms and 7 ms
 per call on the paper's experiment (N = 6, 22 stages) where CasADi's derivatives of the whole
 MX graph cost 55 ms and 24 ms. The values are the same to rounding (tested against CasADi's);
-``derivatives="auto"`` uses CasADi's.
+``derivatives="auto"`` uses CasADi's, ``derivatives="compiled"`` the two large stage functions
+compiled to machine code (:mod:`toptray.robot.compiled`, cached on disk).
 """
 
 from __future__ import annotations
@@ -53,6 +54,7 @@ from ..model import Cylinder
 from ..ocp import ROBUST_OPTIONS, WARM_START_OPTIONS, scaled_solve, solver_variant
 from ..physics import contact_state
 from .casadi_dynamics import robot_functions
+from .compiled import compiled
 
 NJ = 7
 NXS, NUS = 3 * NJ + 1, NJ + 1  # (q, dq, ddq, h), (jerk, dh)
@@ -76,70 +78,80 @@ INNER_LINE_BAND = 1e-5
 REG_ROBOT = 1e-7
 
 
-def stagewise_hessian(step, stage_path, final, K: int, reg: float, threads: int = 2) -> ca.Function:
-    r"""The Hessian of the NLP's Lagrangian, assembled from one Hessian per stage (upper triangle).
+def stage_derivatives(step, stage_path, final, reg: float) -> dict:
+    r"""The per-stage pieces of the NLP's derivatives, as SX functions of one stage.
 
     Stage k's variables z_k = (x_k, u_k) are contiguous in the stage-wise vector w and enter only
     the gap ``x_{k+1} - step(x_k, u_k)``, the path rows ``stage_path(x_k, u_k)`` and the jerk
-    regularization; x_{k+1} enters the gap linearly, and the last state only the final rows
-    ``final(x_K)``. So with the constraint multipliers (lambda_gap,k, lambda_path,k, lambda_end)
-    and sigma for the objective, the Hessian is block diagonal:
+    regularization ``reg ||j_k||^2`` of the objective; x_{k+1} enters the gap linearly, and the
+    last state only the final rows ``final(x_K)``. So with the constraint multipliers
+    (lambda_gap,k, lambda_path,k, lambda_end) and sigma for the objective, the Lagrangian's
+    Hessian is block diagonal,
 
     .. math::
 
         \nabla^2_{ww} L = \mathrm{diag}\big(\nabla^2_{z_k}(-\lambda_{gap,k}^T step + \lambda_{path,k}^T path
-        + \sigma\, reg\, \|j_k\|^2)\ (k < K),\ \nabla^2_{x_K} \lambda_{end}^T final\big).
+        + \sigma\, reg\, \|j_k\|^2)\ (k < K),\ \nabla^2_{x_K} \lambda_{end}^T final\big),
 
-    The stage Hessian is one SX function evaluated for all stages at once (``map`` on
-    ``threads`` threads), which costs a third of CasADi's Hessian of the whole MX graph (measured:
-    the Panda, 22 stages). Inputs (w, p, lam_f, lam_g) as ``nlpsol``'s ``hess_lag`` option."""
+    and the constraint Jacobian block bidiagonal: (-d step/dz_k; d path/dz_k) and the identity
+    in x_{k+1} for stage k's rows, d final/dx_K for the last ones.
+
+    Returns {"stage_hess": (x, u, P, lam_gap, lam_path, sigma) -> upper triangle,
+    "final_hess": (x, P, lam_end) -> upper triangle, "stage_jac": (x, u, P) -> Jacobian in z,
+    "final_jac": (x, P) -> Jacobian in x}."""
     nxs, nus = step.size1_in(0), step.size1_in(1)
     n_path, npar = stage_path.size1_out(0), step.size1_in(2)
     xs, us, P = ca.SX.sym("x", nxs), ca.SX.sym("u", nus), ca.SX.sym("P", npar)
     lam_gap, lam_path, sigma = ca.SX.sym("lg", nxs), ca.SX.sym("lp", n_path), ca.SX.sym("sigma")
+    lam_end = ca.SX.sym("le", final.size1_out(0))
     z = ca.vertcat(xs, us)
     lag = (-ca.dot(lam_gap, step(xs, us, P)) + ca.dot(lam_path, stage_path(xs, us, P))
            + sigma * reg * ca.sumsqr(us[:nus - 1]))
-    stage_hess = ca.Function("stage_hess", [xs, us, P, lam_gap, lam_path, sigma], [ca.triu(ca.hessian(lag, z)[0])])
-    n_end = final.size1_out(0)
-    lam_end = ca.SX.sym("le", n_end)
-    final_hess = ca.Function("final_hess", [xs, P, lam_end], [ca.triu(ca.hessian(ca.dot(lam_end, final(xs, P)), xs)[0])])
+    return {
+        "stage_hess": ca.Function("stage_hess", [xs, us, P, lam_gap, lam_path, sigma], [ca.triu(ca.hessian(lag, z)[0])]),
+        "final_hess": ca.Function("final_hess", [xs, P, lam_end], [ca.triu(ca.hessian(ca.dot(lam_end, final(xs, P)), xs)[0])]),
+        "stage_jac": ca.Function("stage_jac", [xs, us, P], [ca.vertcat(-ca.jacobian(step(xs, us, P), z),
+                                                                       ca.jacobian(stage_path(xs, us, P), z))]),
+        "final_jac": ca.Function("final_jac", [xs, P], [ca.jacobian(final(xs, P), xs)]),
+    }
 
-    stride = nxs + nus
-    nw = K * stride + nxs
-    rows = nxs + n_path
-    w, Pm, lam_f = ca.MX.sym("w", nw), ca.MX.sym("p", npar), ca.MX.sym("lam_f")
+
+def _stage_sizes(d: dict) -> tuple[int, int, int, int, int]:
+    """(state, input, parameter, path rows, final rows) sizes of :func:`stage_derivatives`."""
+    h = d["stage_hess"]
+    return h.size1_in(0), h.size1_in(1), h.size1_in(2), h.size1_in(4), d["final_hess"].size1_in(2)
+
+
+def stagewise_hessian(d: dict, K: int, threads: int = 2) -> ca.Function:
+    """The Lagrangian's Hessian (upper triangle) of the K-stage NLP from the pieces ``d`` of
+    :func:`stage_derivatives`: the stage Hessian evaluated for all stages at once (``map`` on
+    ``threads`` threads), the blocks on the diagonal. Inputs (w, p, lam_f, lam_g) as
+    ``nlpsol``'s ``hess_lag`` option. For the Panda (22 stages) this costs 0.4 of CasADi's
+    Hessian of the whole MX graph."""
+    nxs, nus, npar, n_path, n_end = _stage_sizes(d)
+    stride, rows = nxs + nus, nxs + n_path
+    w, Pm, lam_f = ca.MX.sym("w", K * stride + nxs), ca.MX.sym("p", npar), ca.MX.sym("lam_f")
     lam_g = ca.MX.sym("lam_g", K * rows + n_end)
     Z = ca.reshape(w[:K * stride], stride, K)
     LAM = ca.reshape(lam_g[:K * rows], rows, K)
-    blocks = stage_hess.map(K, "thread", threads)(Z[:nxs, :], Z[nxs:, :], ca.repmat(Pm, 1, K), LAM[:nxs, :], LAM[nxs:, :],
-                                                  ca.repmat(lam_f, 1, K))
-    H = ca.diagcat(*ca.horzsplit(blocks, stride), final_hess(w[K * stride:], Pm, lam_g[K * rows:]))
+    blocks = d["stage_hess"].map(K, "thread", threads)(Z[:nxs, :], Z[nxs:, :], ca.repmat(Pm, 1, K), LAM[:nxs, :],
+                                                       LAM[nxs:, :], ca.repmat(lam_f, 1, K))
+    H = ca.diagcat(*ca.horzsplit(blocks, stride), d["final_hess"](w[K * stride:], Pm, lam_g[K * rows:]))
     return ca.Function("nlp_hess_l", [w, Pm, lam_f, lam_g], [H], ["x", "p", "lam_f", "lam_g"], ["hess_gamma_x_x"])
 
 
-def stagewise_jacobian(step, stage_path, final, K: int, w: ca.MX, P: ca.MX, g: ca.MX, threads: int = 2) -> ca.Function:
-    """The constraint Jacobian of the stage-wise NLP assembled from one Jacobian per stage.
-
-    Stage k's rows (gap, then path) depend on z_k = (x_k, u_k) through ``-step`` and
-    ``stage_path`` and, for the gap, on x_{k+1} through the identity; the final rows on x_K
-    through ``final``. The stage Jacobian is one SX function mapped over the stages, the
-    identity a constant. Inputs and outputs (w, p) -> (g, jac_g_x) as ``nlpsol``'s ``jac_g``
+def stagewise_jacobian(d: dict, K: int, w: ca.MX, P: ca.MX, g: ca.MX, threads: int = 2) -> ca.Function:
+    """The constraint Jacobian of the K-stage NLP from the pieces ``d`` of
+    :func:`stage_derivatives`: the stage Jacobian mapped over the stages, the gaps' identity in
+    x_{k+1} a constant. Inputs and outputs (w, p) -> (g, jac_g_x) as ``nlpsol``'s ``jac_g``
     option, with ``g`` the NLP's constraint expression in ``w`` and ``P``."""
-    nxs, nus = step.size1_in(0), step.size1_in(1)
-    n_path, npar = stage_path.size1_out(0), step.size1_in(2)
-    xs, us, Ps = ca.SX.sym("x", nxs), ca.SX.sym("u", nus), ca.SX.sym("P", npar)
-    z = ca.vertcat(xs, us)
-    stage_jac = ca.Function("stage_jac", [xs, us, Ps], [ca.vertcat(-ca.jacobian(step(xs, us, Ps), z),
-                                                                   ca.jacobian(stage_path(xs, us, Ps), z))])
-    final_jac = ca.Function("final_jac", [xs, Ps], [ca.jacobian(final(xs, Ps), xs)])
-    stride, rows, n_end = nxs + nus, nxs + n_path, final.size1_out(0)
+    nxs, nus, _, n_path, n_end = _stage_sizes(d)
+    stride, rows = nxs + nus, nxs + n_path
     Z = ca.reshape(w[:K * stride], stride, K)
-    blocks = stage_jac.map(K, "thread", threads)(Z[:nxs, :], Z[nxs:, :], ca.repmat(P, 1, K))
+    blocks = d["stage_jac"].map(K, "thread", threads)(Z[:nxs, :], Z[nxs:, :], ca.repmat(P, 1, K))
     J = ca.diagcat(*ca.horzsplit(blocks, stride))  # the stage blocks, (rows x stride) each
     J = ca.vertcat(ca.horzcat(J, ca.MX(K * rows, nxs)),
-                   ca.horzcat(ca.MX(n_end, K * stride), final_jac(w[K * stride:], P)))
-    # the gaps' identity in x_{k+1}
+                   ca.horzcat(ca.MX(n_end, K * stride), d["final_jac"](w[K * stride:], P)))
     r = np.concatenate([k * rows + np.arange(nxs) for k in range(K)])
     c = np.concatenate([(k + 1) * stride + np.arange(nxs) for k in range(K)])
     ident = ca.DM(ca.Sparsity.triplet(K * rows + n_end, K * stride + nxs, r.tolist(), c.tolist()), 1.0)
@@ -155,10 +167,11 @@ class RobotOCP:
 
     def __init__(self, robot, N: int = 15, interior: int = 2, n_cruise: int = 4, solver: str = "ipopt", options: tuple = (),
                  derivatives: str = "stagewise"):
-        if derivatives not in ("stagewise", "auto"):
+        if derivatives not in ("stagewise", "compiled", "auto"):
             raise ValueError(f"unknown derivatives {derivatives!r}")
         t0 = time.perf_counter()
         self.robot, self.N, self.interior, self.n_cruise, self.solver_name = robot, N, interior, n_cruise, solver
+        self.derivatives = derivatives
         self.blocks = robot_blocks(N, n_cruise)
         K = self.K = len(self.blocks)
         lim = robot.limits
@@ -258,9 +271,12 @@ class RobotOCP:
         if solver == "ipopt":
             opts = {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes", "ipopt.tol": 1e-8,
                     "ipopt.constr_viol_tol": 1e-9, "ipopt.max_iter": 1000, "ipopt.mu_strategy": "adaptive"}
-            if derivatives == "stagewise":
-                opts["hess_lag"] = stagewise_hessian(step, stage_path, final, K, REG_ROBOT)
-                opts["jac_g"] = stagewise_jacobian(step, stage_path, final, K, wv, P, G)
+            if derivatives != "auto":
+                d = stage_derivatives(step, stage_path, final, REG_ROBOT)
+                if derivatives == "compiled":
+                    d["stage_hess"], d["stage_jac"] = compiled([d["stage_hess"], d["stage_jac"]])
+                opts["hess_lag"] = stagewise_hessian(d, K)
+                opts["jac_g"] = stagewise_jacobian(d, K, wv, P, G)
         elif solver == "fatrop":
             opts = {"structure_detection": "auto", "equality": [bool(e) for e in eq], "print_time": False,
                     "fatrop.print_level": 0, "fatrop.tol": 1e-8, "fatrop.max_iter": 1000}
@@ -376,9 +392,10 @@ class RobotOCP:
 
 
 @functools.lru_cache(maxsize=4)
-def get_robot_ocp(robot_key, N: int, interior: int, n_cruise: int, solver: str):
-    """The robot NLP for a robot (``robot_key`` = (PandaTray-building arguments)) and a shape."""
+def get_robot_ocp(robot_key, N: int, interior: int, n_cruise: int, solver: str, derivatives: str = "stagewise"):
+    """The robot NLP for a robot (``robot_key`` = (PandaTray-building arguments)), a shape and a
+    way of evaluating the derivatives (see :class:`RobotOCP`)."""
     from .panda import load_panda
 
     body, offset = robot_key
-    return RobotOCP(load_panda(body, offset), N, interior, n_cruise, solver)
+    return RobotOCP(load_panda(body, offset), N, interior, n_cruise, solver, derivatives=derivatives)
