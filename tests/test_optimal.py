@@ -166,18 +166,44 @@ def test_level_tray_optimum_is_polished_with_tilt(monkeypatch):
     assert res.duration < plan(paper_task(), "paper").duration
 
 
+def test_a_failed_try_of_a_start_is_followed_by_the_next_solver_in_order(monkeypatch):
+    """Every try but the last made to stop after one iteration (IPOPT's own cap): the start is
+    tried with each solver of ATTEMPTS in order, each failure is reported as such, the last
+    (monotone barrier) converges and its plan is the optimum."""
+    import toptray.ocp as ocp_mod
+    import toptray.planners.optimal as opt_mod
+
+    one = {"ipopt.max_iter": 1}
+    names = list(ocp_mod.ATTEMPTS)
+    monkeypatch.setattr(ocp_mod, "ATTEMPTS", {k: {**v, **one} for k, v in ocp_mod.ATTEMPTS.items()})
+    monkeypatch.setattr(ocp_mod, "ROBUST_OPTIONS", {**ocp_mod.ROBUST_OPTIONS, "ipopt.max_iter": 1000})
+    monkeypatch.setattr(ocp_mod, "WARM_START_OPTIONS", {**ocp_mod.WARM_START_OPTIONS, "ipopt.max_iter": 1000})
+    fresh = ocp_mod.TrayOCP(15, 2, "ipopt", tuple(one.items()))  # the exact-Hessian solver: one iteration
+    monkeypatch.setattr(opt_mod, "get_ocp", lambda *args, **kwargs: fresh)
+    res = plan(paper_task(), "optimal")
+    assert res.status is Status.OPTIMAL, res.message
+    tries = [r for r in res.info["rounds"] if r["attempt"] != "warm start"]
+    assert [r["attempt"] for r in tries] == names
+    assert [r["success"] for r in tries] == [False] * (len(names) - 1) + [True]
+    assert all(r["status"] == "Maximum_Iterations_Exceeded" and r["iterations"] == 1 for r in tries[:-1])
+    assert [r["hessian"] for r in tries] == ["limited-memory", "limited-memory", "exact", "exact"]
+    assert tries[-1]["barrier"] == "monotone"
+    # the same local optimum as the default solve of the paper's experiment, to the NLP's tolerance
+    assert res.duration == pytest.approx(plan(paper_task(), "optimal").duration, rel=1e-6)
+
+
 @pytest.mark.slow
-def test_a_failed_start_is_tried_again_with_the_monotone_barrier():
+def test_a_hard_start_found_by_the_property_suite_converges():
     """Found by the property suite (rounded here): a 1 m line 83 deg downwards, r = 1 mm,
-    h = 0.24 m, v_max 0.06 m/s. IPOPT's adaptive barrier update stops at its iteration cap from
-    the paper start (and from every other start); the second try with the monotone update
-    converges, to a plan that tilts and beats the S-curve."""
+    h = 0.24 m, v_max 0.06 m/s. With the exact Hessian IPOPT's adaptive barrier update stopped at
+    its iteration cap from every start (the monotone update then converged in 181 iterations);
+    limited-memory BFGS converges first (measured: 53 iterations). Either way the plan is an
+    optimum that tilts and beats the S-curve."""
     from toptray import Cylinder, Limits, Task
 
     task = Task(np.array([0.124515, 0.001245, -0.992217]), Cylinder(0.001, 0.2355, friction=1.0),
                 Limits(0.06, 40.0, 1.18e4, 10.8, 9.0, 6e3), margin=0.134)
     res = plan(task, "optimal")
     assert res.status is Status.OPTIMAL, res.message
-    first, second = res.info["rounds"][:2]
-    assert not first["success"] and second.get("barrier") == "monotone" and second["success"]
+    assert res.info["rounds"][-1]["success"]
     assert res.duration < plan(task, "scurve").duration

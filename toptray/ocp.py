@@ -75,8 +75,28 @@ WARM_START_OPTIONS = {
     "ipopt.warm_start_slack_bound_frac": 1e-8,
     "ipopt.warm_start_mult_bound_push": 1e-8,
 }
-#: IPOPT options of the second try of a failed start (see :attr:`TrayOCP.robust_solver`)
+#: IPOPT options of the last try of a failed start (see :attr:`TrayOCP.robust_solver`)
 ROBUST_OPTIONS = {"ipopt.mu_strategy": "monotone", "ipopt.mu_init": 0.1}
+#: iteration cap of each quasi-Newton try of a start: most converging quasi-Newton solves took
+#: under 300 iterations on a grid of 48 tasks (see :attr:`TrayOCP.quasi_newton_solver`)
+QUASI_NEWTON_MAX_ITER = 300
+_LBFGS = {
+    "ipopt.hessian_approximation": "limited-memory",
+    "ipopt.limited_memory_aug_solver": "extended",
+    "ipopt.max_iter": QUASI_NEWTON_MAX_ITER,
+}
+#: the tries of one start, in order, and the IPOPT options each changes (see
+#: :attr:`TrayOCP.quasi_newton_solver`); a try is made only when the ones before it failed
+ATTEMPTS = {
+    # limited-memory BFGS, the barrier update globalized by the KKT error
+    "quasi-newton": {**_LBFGS, "ipopt.adaptive_mu_globalization": "kkt-error"},
+    # limited-memory BFGS, IPOPT's default globalization (objective-constraint filter)
+    "quasi-newton-filter": dict(_LBFGS),
+    # the exact Hessian (TrayOCP.solver)
+    "newton": {},
+    # the exact Hessian, monotone barrier update from mu_init 0.1 (TrayOCP.robust_solver)
+    "monotone": ROBUST_OPTIONS,
+}
 
 
 @dataclass(frozen=True)
@@ -327,6 +347,9 @@ class TrayOCP:
         self.solver = ca.nlpsol("tray_ocp", solver, nlp, opts)
         self._nlp, self._opts = nlp, opts
         self._warm_solver = self._robust_solver = None
+        self._attempt_solvers = {"newton": self.solver}
+        if solver == "ipopt":
+            self.attempt_solver(next(iter(ATTEMPTS)))  # the first try of every start: built with the NLP
         self.build_time = time.perf_counter() - t0
         stride = NXS + NUS
         self._xi = np.array([k * stride + np.arange(NXS) for k in range(K + 1)])
@@ -458,15 +481,40 @@ class TrayOCP:
                 if self.solver_name == "ipopt" else self.solver
         return self._robust_solver
 
-    def solve(self, params, lbx, ubx, w0, lam_x0=None, lam_g0=None, robust: bool = False) -> RawSolution:
+    def attempt_solver(self, attempt: str):
+        """The IPOPT solver of a try of :data:`ATTEMPTS` (built on first use; fatrop: its solver).
+
+        Why limited-memory BFGS first: the time-optimal solution is nearly a vertex (about as
+        many active constraints as free variables), so curvature matters little, while the exact
+        Hessian is indefinite almost everywhere (IPOPT regularizes it, with extra factorizations,
+        on most iterations) and its adaptive barrier update often drops mu early and then crawls.
+        Measured on 48 tasks (6 lines, r = 3-10 mm, h = 0.15-0.3 m; first solve of the paper
+        start): the exact Hessian took a median of 166 iterations and did not converge on 2
+        tasks; BFGS with the KKT-error globalization a median of 51, 5 tasks not converged, 6
+        more over 300 iterations; BFGS with the filter globalization converged on all of those
+        11 within 300 but on 8 others not. The whole plans' optima agree (mean excess over the
+        best of the variants: 0.15 % exact, 0.10 % BFGS), different local optima either way by up
+        to 3.6 %."""
+        if self.solver_name != "ipopt":
+            return self.solver
+        if attempt not in ATTEMPTS:
+            raise ValueError(f"unknown attempt {attempt!r}")
+        if attempt == "monotone":
+            return self.robust_solver
+        if attempt not in self._attempt_solvers:
+            name = "tray_ocp_" + attempt.replace("-", "_")
+            self._attempt_solvers[attempt] = solver_variant(name, self._nlp, self._opts, ATTEMPTS[attempt])
+        return self._attempt_solvers[attempt]
+
+    def solve(self, params, lbx, ubx, w0, lam_x0=None, lam_g0=None, attempt: str = "quasi-newton") -> RawSolution:
         """Solve from the physical-unit guess ``w0`` within the physical bounds. Multipliers,
         if given (those of a previous solve of this OCP, in its scaled variables), select the
-        primal-dual warm start of :attr:`warm_solver`; ``robust`` (without multipliers) the
-        :attr:`robust_solver`."""
+        primal-dual warm start of :attr:`warm_solver` (exact Hessian); otherwise ``attempt``
+        (one of :data:`ATTEMPTS`) the solver of :meth:`attempt_solver`."""
         lbg, ubg = self.constraint_bounds()
         sc = self.scale_vector(params)
         warm = lam_x0 is not None and lam_g0 is not None
-        solver = self.warm_solver if warm else (self.robust_solver if robust else self.solver)
+        solver = self.warm_solver if warm else self.attempt_solver(attempt)
         w, g, lam_x, lam_g, f, stats, wall = scaled_solve(solver, w0, lbx, ubx, sc, params,
                                                        lbg, ubg, (lam_x0, lam_g0) if warm else None,
                                                        FATROP_DEADLINE if self.solver_name == "fatrop" else None)

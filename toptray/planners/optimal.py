@@ -6,9 +6,13 @@ Procedure:
    are sampled on the stage layout of the NLP, its phase durations set the block lengths.
    ``warm_start="cold"`` starts instead from a straight-line guess (s linear in time over
    T_0 = 2 p / v_max + v_max / a_max, tray level) — for comparison only.
-2. **Solve** with IPOPT (default) or fatrop. A start whose first IPOPT solve does not converge
-   is tried once more from the same guess with the monotone barrier update
-   (:attr:`toptray.ocp.TrayOCP.robust_solver`; the round carries ``"barrier": "monotone"``).
+2. **Solve** with IPOPT (default) or fatrop. IPOPT tries a start with the solvers of
+   :data:`toptray.ocp.ATTEMPTS` in turn until one converges: limited-memory BFGS Hessians
+   with two globalizations of the barrier update (each capped at
+   :data:`toptray.ocp.QUASI_NEWTON_MAX_ITER` iterations), the exact Hessian, the exact Hessian
+   with the monotone barrier update (:meth:`toptray.ocp.TrayOCP.attempt_solver` has the
+   measurements behind the order). Every IPOPT round carries ``"attempt"`` and ``"hessian"``
+   (``"limited-memory"`` or ``"exact"``; the monotone one also ``"barrier": "monotone"``).
 3. **Check at 1 kHz and tighten.** The contact conditions and the angular and speed limits are
    imposed at the nodes and at interior points of every interval only. The trajectory rebuilt
    from the solution (exact integration of the jerks) is sampled at 1 kHz and judged by
@@ -46,7 +50,7 @@ import numpy as np
 from ..check import check_samples, excess_ratios
 from ..errors import Infeasible, InvalidInput
 from ..model import Task
-from ..ocp import NX, MotionScales, get_ocp
+from ..ocp import ATTEMPTS, NX, MotionScales, get_ocp
 from ..piecewise import JerkSegments
 from .paper import plan_paper
 from .scurve_planner import level_tray_limits, plan_scurve, trajectory_for
@@ -193,17 +197,28 @@ def _solve_from(task, ocp, start_name, ref_traj, ref_info, tilt, roll, max_round
     for rnd in range(max_rounds + 1):
         params = ocp.params(task, margin, limits, h_ref, scale)
         lbx, ubx = ocp.bounds(task, limits, tilt=tilt, roll=roll, ramp_max=h_ref)
-        def solve(*args, **extra):
-            sol = ocp.solve(params, lbx, ubx, w0, *args, robust="barrier" in extra)
+        def solve(attempt, *args):
+            sol = ocp.solve(params, lbx, ubx, w0, *args, attempt=attempt)
             budget.spend(sol.iterations)
+            extra = {}
+            if ocp.solver_name == "ipopt":
+                warm = bool(args) and args[0] is not None
+                extra["attempt"] = "warm start" if warm else attempt
+                extra["hessian"] = "limited-memory" if not warm and attempt.startswith("quasi-newton") else "exact"
+                if attempt == "monotone" and not warm:
+                    extra["barrier"] = "monotone"
             rounds.append({"start": start_name, "tilt": tilt, "status": sol.return_status, "success": sol.success,
                            "iterations": sol.iterations, "solve_time": sol.solve_time, "margin": margin, **extra})
             return sol
 
-        sol = solve(*lam)
-        if rnd == 0 and not sol.success and ocp.solver_name == "ipopt" and not spent():
-            # second try of this start with the monotone barrier update (TrayOCP.robust_solver)
-            sol = solve(barrier="monotone")
+        tries = list(ATTEMPTS)
+        sol = solve(tries[0], *lam)
+        if rnd == 0 and ocp.solver_name == "ipopt":
+            # the further tries of this start (toptray.ocp.ATTEMPTS)
+            for attempt in tries[1:]:
+                if sol.success or spent():
+                    break
+                sol = solve(attempt)
         if not np.all(np.isfinite(sol.w)):
             traj = None
             break
