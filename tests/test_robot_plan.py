@@ -238,3 +238,29 @@ def test_cli_compile_without_a_compiler_exit_2(tmp_path, monkeypatch, capsys):
     code, out, err = run(["plan", "--robot", "panda", "--compile"], capsys)
     assert code == 2 and out == ""
     assert "needs a working C compiler" in err and "no-such-compiler" in err and err.count("\n") == 1
+
+
+@pytest.mark.slow
+def test_a_failed_robot_solve_is_followed_by_the_next_solver_in_order(monkeypatch):
+    """The first try made to stop after one iteration (IPOPT's own cap): the first solve is
+    tried again with the next solver of ROBOT_ATTEMPTS, the failure is reported with the try
+    that follows it, the second converges and no further try is made (no tightening rounds:
+    max_rounds=0, so the 1 kHz check is not the point here)."""
+    import toptray.planners.robot_optimal as rp
+    import toptray.robot.ocp as robot_ocp
+    from toptray.planners.robot_optimal import DEFAULT_ROBOT_N, N_CRUISE
+    from toptray.robot.panda import load_panda
+
+    first, second = list(robot_ocp.ROBOT_ATTEMPTS)[:2]
+    patched = {k: {**v, "ipopt.max_iter": 1} for k, v in robot_ocp.ROBOT_ATTEMPTS.items()}
+    patched[second]["ipopt.max_iter"] = 1000
+    monkeypatch.setattr(robot_ocp, "ROBOT_ATTEMPTS", patched)
+    task = paper_task()
+    fresh = robot_ocp.RobotOCP(load_panda(task.body), DEFAULT_ROBOT_N, 2, N_CRUISE, options=(("ipopt.max_iter", 1),))
+    monkeypatch.setattr(rp, "get_robot_ocp", lambda *args, **kwargs: fresh)
+    res = plan(task, "optimal", robot="panda", max_rounds=0)
+    rounds = res.info["rounds"]
+    assert len(rounds) == 2
+    assert not rounds[0]["success"] and rounds[0]["iterations"] == 1
+    assert rounds[0]["status"] == f"Maximum_Iterations_Exceeded ({first}; re-solved, {second})"
+    assert rounds[1]["success"] and rounds[1]["status"] == "Solve_Succeeded"

@@ -18,7 +18,8 @@ Procedure:
    from the solution (exact integration of the jerks) is sampled at 1 kHz and judged by
    :func:`toptray.check.check_samples` against the *user's* task. Where a quantity exceeds its
    bound by the measured ratio rho > 1 + ``TIGHTEN_TARGET``, the planner's own copy of that bound
-   is divided by rho (the contact margin: (1 - F_int) <- (1 - F_int) / rho), and the problem is
+   is divided by rho ** ``TIGHTEN_OVERSHOOT`` (the contact margin: (1 - F_int) <- (1 - F_int) /
+   rho ** 1.2), and the problem is
    re-solved warm from the last solution; at most ``MAX_ROUNDS`` times.
 4. **Never slower than the analytic plans.** The NLP is non-convex. Should the optimum from the
    requested start be slower than the faster of the ``paper`` and ``scurve`` plans (by more than
@@ -59,6 +60,11 @@ DEFAULT_N = 15
 DEFAULT_INTERIOR = 2
 #: 1 kHz acceptance of the planner's own result: ratios above 1 + this trigger a tightened re-solve
 TIGHTEN_TARGET = 1e-6
+#: a bound exceeded by rho is divided by rho ** this: a little more than the excess, because the
+#: re-solved optimum moves and often exceeds the new bound again by a little (measured on 48
+#: tasks, see toptray.ocp.TrayOCP.attempt_solver: 151 solves with 1.0, 113 with 1.2, T* longer
+#: by 0.007 % on average, at most 0.015 %)
+TIGHTEN_OVERSHOOT = 1.2
 MAX_ROUNDS = 5
 #: a converged optimum may exceed the fastest analytic plan by this much relative before it is
 #: reported as a worse local optimum. The NLP is non-convex and nearly degenerate where the
@@ -234,8 +240,9 @@ def _solve_from(task, ocp, start_name, ref_traj, ref_info, tilt, roll, max_round
         if rho_contact <= 1 + TIGHTEN_TARGET and all(r <= 1 + TIGHTEN_TARGET for r in rho.values()):
             break
         if rho_contact > 1 + TIGHTEN_TARGET:
-            margin = 1.0 - (1.0 - margin) / rho_contact * (1.0 - 1e-7)
-        changes = {k: getattr(limits, k) / r * (1.0 - 1e-7) for k, r in rho.items() if r > 1 + TIGHTEN_TARGET}
+            margin = 1.0 - (1.0 - margin) / rho_contact**TIGHTEN_OVERSHOOT * (1.0 - 1e-7)
+        changes = {k: getattr(limits, k) / r**TIGHTEN_OVERSHOOT * (1.0 - 1e-7) for k, r in rho.items()
+                   if r > 1 + TIGHTEN_TARGET}
         if changes:
             limits = replace(limits, **changes)
         w0, lam = sol.w, (sol.lam_x, sol.lam_g)

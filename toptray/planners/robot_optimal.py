@@ -33,10 +33,10 @@ from ..errors import Infeasible, InvalidInput
 from ..model import Task
 from ..robot.compiled import CompileError
 from ..robot.ik import joint_limit_margin, solve_ik, solve_ik_pose, tray_pose
-from ..robot.ocp import NJ, get_robot_ocp
+from ..robot.ocp import NJ, ROBOT_ATTEMPTS, get_robot_ocp
 from ..robot.panda import DEFAULT_TRAY_OFFSET, load_panda, ready_configuration
 from ..robot.trajectory import JointTrajectory
-from .optimal import DEFAULT_INTERIOR, MAX_ROUNDS, TIGHTEN_TARGET, plan_optimal
+from .optimal import DEFAULT_INTERIOR, MAX_ROUNDS, TIGHTEN_OVERSHOOT, TIGHTEN_TARGET, plan_optimal
 
 #: the base centre may leave the line between the points where the OCP holds it on the line;
 #: 0.1 mm is the Panda's pose repeatability (Franka datasheet: +-0.1 mm)
@@ -268,20 +268,20 @@ def plan_robot(task: Task, *, robot="panda", start_q=None, tray_offset: float = 
     for rnd in range(max_rounds + 1):
         params = ocp.params(task, task.start, margin, limits, torque_scale, h_ref)
         lbx, ubx = ocp.bounds(q0, ramp_max, velocity_scale, pos_margin)
-        sol = ocp.solve(params, lbx, ubx, end, w0, lam, velocity_scale, position_margin=pos_margin)
-        if not sol["success"] and lam is not None:
-            # the primal-dual warm start of a tightening round can fail where a primal one does not
-            rounds.append({"status": sol["status"] + " (warm; re-solved)", "success": False, "iterations": sol["iterations"],
-                           "solve_time": sol["solve_time"], "margin": margin, "torque_scale": torque_scale,
-                           "velocity_scale": velocity_scale})
-            sol = ocp.solve(params, lbx, ubx, end, w0, None, velocity_scale, position_margin=pos_margin)
-        if not sol["success"]:
-            # IPOPT's adaptive barrier update can stall on this non-convex problem; one retry
-            # with the monotone (Fiacco-McCormick) update from the same start
-            rounds.append({"status": sol["status"] + " (re-solved, monotone barrier)", "success": False,
+        tries = list(ROBOT_ATTEMPTS)
+        if lam is not None:
+            # a tightening round: the primal-dual warm start first; it can fail where the primal
+            # tries (from the same point) do not
+            tries = ["warm start"] + tries
+        for i, attempt in enumerate(tries):
+            sol = ocp.solve(params, lbx, ubx, end, w0, lam if attempt == "warm start" else None, velocity_scale,
+                            attempt="kkt-error" if attempt == "warm start" else attempt, position_margin=pos_margin)
+            if sol["success"] or i + 1 == len(tries):
+                break
+            # IPOPT's barrier update can stall on this non-convex problem: the next try (ROBOT_ATTEMPTS)
+            rounds.append({"status": sol["status"] + f" ({attempt}; re-solved, {tries[i + 1]})", "success": False,
                            "iterations": sol["iterations"], "solve_time": sol["solve_time"], "margin": margin,
                            "torque_scale": torque_scale, "velocity_scale": velocity_scale})
-            sol = ocp.solve(params, lbx, ubx, end, w0, None, velocity_scale, robust=True, position_margin=pos_margin)
         rounds.append({"status": sol["status"], "success": sol["success"], "iterations": sol["iterations"],
                        "solve_time": sol["solve_time"], "margin": margin, "torque_scale": torque_scale,
                        "velocity_scale": velocity_scale})
@@ -304,15 +304,16 @@ def plan_robot(task: Task, *, robot="panda", start_q=None, tray_offset: float = 
         pos_out = bool(np.any(over > 0.0))
         pos_margin = pos_margin + 2.0 * np.maximum(over, 0.0)
         if rho_dq > 1 + TIGHTEN_TARGET:
-            velocity_scale = velocity_scale / rho_dq * (1.0 - 1e-7)
+            velocity_scale = velocity_scale / rho_dq**TIGHTEN_OVERSHOOT * (1.0 - 1e-7)
         done = not pos_out and rho_dq <= 1 + TIGHTEN_TARGET and rho_contact <= 1 + TIGHTEN_TARGET and rho_tau <= 1 + TIGHTEN_TARGET and all(r <= 1 + TIGHTEN_TARGET for r in rho.values())
         if done:
             break
         if rho_contact > 1 + TIGHTEN_TARGET:
-            margin = 1.0 - (1.0 - margin) / rho_contact * (1.0 - 1e-7)
+            margin = 1.0 - (1.0 - margin) / rho_contact**TIGHTEN_OVERSHOOT * (1.0 - 1e-7)
         if rho_tau > 1 + TIGHTEN_TARGET:
-            torque_scale = torque_scale / rho_tau * (1.0 - 1e-7)
-        changes = {k: getattr(limits, k) / r * (1.0 - 1e-7) for k, r in rho.items() if r > 1 + TIGHTEN_TARGET}
+            torque_scale = torque_scale / rho_tau**TIGHTEN_OVERSHOOT * (1.0 - 1e-7)
+        changes = {k: getattr(limits, k) / r**TIGHTEN_OVERSHOOT * (1.0 - 1e-7) for k, r in rho.items()
+                   if r > 1 + TIGHTEN_TARGET}
         if changes:
             limits = replace(limits, **changes)
         w0, lam = sol["w"], sol["lam"]

@@ -56,6 +56,26 @@ from ..physics import contact_state
 from .casadi_dynamics import robot_functions
 from .compiled import compiled
 
+#: IPOPT options of the robot's tightening rounds: the tray-level primal-dual warm start with the
+#: variables, slacks and multipliers pushed 1e-3 (not 1e-8) into their bounds. A tightening round
+#: of the robot changes the contact margin by about 2 % (N = 6; the tray level's by 0.15 %), so
+#: the previous optimum is well outside the new feasible set; kept 1e-8 from the bounds, IPOPT
+#: then took tiny steps for tens of iterations. Measured (iterations of the first tightening
+#: round): paper's experiment 77 -> 25, the sideways line 31 -> 10, the same T*.
+ROBOT_WARM_START_OPTIONS = {k: (1e-3 if ("push" in k or "frac" in k) else v) for k, v in WARM_START_OPTIONS.items()}
+#: the tries of a robot solve, in order, and the IPOPT options each changes; a try is made only
+#: when the ones before it failed. The first (also the globalization of the warm start) globalizes
+#: IPOPT's adaptive barrier update by the KKT error: measured on 6 lines (the 4 of bench_robot.py,
+#: (0.2, 0, 0), (0.3, 0, 0.1)), the default objective-constraint filter converged on 5 and stopped
+#: with Error_In_Step_Computation on the 0.5 m x line (297 iterations; the monotone retry the same
+#: after 204), the KKT error converged on all 6 (the x line in 285 iterations), within 0.05 % of
+#: the same T* elsewhere.
+ROBOT_ATTEMPTS = {
+    "kkt-error": {},
+    "filter": {"ipopt.adaptive_mu_globalization": "obj-constr-filter"},
+    "monotone": ROBUST_OPTIONS,
+}
+
 NJ = 7
 NXS, NUS = 3 * NJ + 1, NJ + 1  # (q, dq, ddq, h), (jerk, dh)
 PARAMS = ("p0x", "p0y", "p0z", "e1x", "e1y", "e1z", "e2x", "e2y", "e2z", "radius", "height", "friction",
@@ -270,7 +290,8 @@ class RobotOCP:
         self._eq = np.array(eq)
         if solver == "ipopt":
             opts = {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes", "ipopt.tol": 1e-8,
-                    "ipopt.constr_viol_tol": 1e-9, "ipopt.max_iter": 1000, "ipopt.mu_strategy": "adaptive"}
+                    "ipopt.constr_viol_tol": 1e-9, "ipopt.max_iter": 1000, "ipopt.mu_strategy": "adaptive",
+                    "ipopt.adaptive_mu_globalization": "kkt-error"}
             if derivatives != "auto":
                 d = stage_derivatives(step, stage_path, final, REG_ROBOT)
                 if derivatives == "compiled":
@@ -297,7 +318,7 @@ class RobotOCP:
     def warm_solver(self):
         """IPOPT with the primal-dual warm start (see :attr:`toptray.ocp.TrayOCP.warm_solver`)."""
         if self._warm_solver is None:
-            self._warm_solver = solver_variant("robot_ocp_warm", self._nlp, self._opts, WARM_START_OPTIONS)
+            self._warm_solver = solver_variant("robot_ocp_warm", self._nlp, self._opts, ROBOT_WARM_START_OPTIONS)
         return self._warm_solver
 
     # ------------------------------------------------------------------ data of one solve
@@ -366,22 +387,28 @@ class RobotOCP:
         lbg[NXS:NXS + 2], ubg[NXS:NXS + 2] = -inf, inf
         return lbg, ubg
 
-    @property
-    def robust_solver(self):
-        """IPOPT with the monotone barrier update (mu_init 0.1): the fallback of a failed solve."""
-        if getattr(self, "_robust_solver", None) is None:
-            self._robust_solver = solver_variant("robot_ocp_robust", self._nlp, self._opts,
-                                                 ROBUST_OPTIONS)
-        return self._robust_solver
+    def attempt_solver(self, attempt: str):
+        """The IPOPT solver of a try of :data:`ROBOT_ATTEMPTS` (built on first use)."""
+        if attempt not in ROBOT_ATTEMPTS:
+            raise ValueError(f"unknown attempt {attempt!r}")
+        if attempt == "kkt-error":
+            return self.solver
+        solvers = self.__dict__.setdefault("_attempt_solvers", {})
+        if attempt not in solvers:
+            solvers[attempt] = solver_variant("robot_ocp_" + attempt.replace("-", "_"), self._nlp, self._opts,
+                                              ROBOT_ATTEMPTS[attempt])
+        return solvers[attempt]
 
-    def solve(self, params, lbx, ubx, end_position, w0, lam=None, velocity_scale: float = 1.0, robust: bool = False,
-              position_margin=0.0):
-        """Solve from the physical guess w0; returns a dict with X, U, status and statistics."""
+    def solve(self, params, lbx, ubx, end_position, w0, lam=None, velocity_scale: float = 1.0,
+              attempt: str = "kkt-error", position_margin=0.0):
+        """Solve from the physical guess w0, with the primal-dual warm start of
+        :attr:`warm_solver` if multipliers ``lam`` are given, else with the solver of
+        ``attempt`` (:meth:`attempt_solver`); returns a dict with X, U, status and statistics."""
         h_ref = params[-1]
         sc = self.scale_vector(h_ref)
         lbg, ubg = self.constraint_bounds(end_position, velocity_scale, position_margin)
-        warm = lam is not None and not robust
-        solver = self.warm_solver if warm else (self.robust_solver if robust else self.solver)
+        warm = lam is not None
+        solver = self.warm_solver if warm else self.attempt_solver(attempt)
         w, gval, lam_x, lam_g, _, stats, wall = scaled_solve(solver, w0, lbx, ubx, sc, params, lbg, ubg, lam if warm else None)
         return {
             "X": w[self._xi], "U": w[self._ui], "w": w, "success": bool(stats.get("success", False)),
