@@ -88,12 +88,12 @@ def main(argv=None) -> int:
 
     print(f"\n3. one call of the derivatives, paper experiment (median of {max(reps, 5) * 4})")
     shape = (DEFAULT_ROBOT_N, DEFAULT_INTERIOR, N_CRUISE)
-    stagewise = get_robot_ocp((task.body, DEFAULT_TRAY_OFFSET), *shape, "ipopt")
+    stagewise = get_robot_ocp(DEFAULT_TRAY_OFFSET, *shape, "ipopt")
     whole = RobotOCP(stagewise.robot, *shape, derivatives="auto")
     rng = np.random.default_rng(0)
     w, p, lam_g = rng.normal(size=stagewise.nw), rng.uniform(0.1, 1.0, size=NP), rng.normal(size=stagewise.ng)
     times = {}
-    compiled = get_robot_ocp((task.body, DEFAULT_TRAY_OFFSET), *shape, "ipopt", "compiled")
+    compiled = get_robot_ocp(DEFAULT_TRAY_OFFSET, *shape, "ipopt", "compiled")
     for name, ocp in (("CasADi, whole NLP", whole), ("stage-wise (default)", stagewise), ("stage-wise, compiled", compiled)):
         hess, jac = (ocp.solver.get_function(f) for f in ("nlp_hess_l", "nlp_jac_g"))
         times[name] = (median_time(lambda: hess(w, p, 1.0, lam_g), max(reps, 5) * 4),

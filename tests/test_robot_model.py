@@ -67,12 +67,60 @@ def test_casadi_transcription_matches_numeric_pinocchio_on_100_random_states(rob
     assert worst < TOL
 
 
+@pytest.mark.parametrize("body", [Cylinder(0.008, 0.2), Cylinder(0.03, 0.12, mass=1.7), Cylinder(0.004, 0.3, mass=0.05)])
+def test_object_torques_from_parameters_match_numeric_pinocchio_with_the_object_in_the_model(body):
+    """The robot NLP's torques: the robot without the object, the object's mass, centre of mass
+    and inertia as CasADi symbols, added inside the RNEA of joint 7 (``rnea_load``, the
+    transcription) and as Newton-Euler torques J^T w (``rigid_body_torques``, what the
+    pinocchio.casadi backend uses); both against numeric pinocchio.rnea of the model with the
+    object's inertia added to joint 7, on 100 seeded random states per object; three objects
+    of very different mass and shape."""
+    import casadi as ca
+
+    from toptray.robot.casadi_dynamics import rigid_body_torques
+
+    full = load_panda(body)
+    arm = full.without_object()
+    assert arm.model.inertias[7].mass == pytest.approx(full.model.inertias[7].mass - body.mass, rel=1e-12)
+    fn = robot_functions(arm.model, arm.tray_frame, backend="transcription")
+    q, dq, ddq = (ca.SX.sym(n, 7) for n in ("q", "dq", "ddq"))
+    m, r, h = ca.SX.sym("m"), ca.SX.sym("r"), ca.SX.sym("h")
+    sym = Cylinder.symbolic(r, h, 0.5)
+    com, inertia = ca.vertcat(0, 0, sym.com_height), m * ca.diag(ca.vertcat(*sym.gyration_sq))
+    _, R, vel, om, acc, al = fn["frame"](q, dq, ddq)
+    newton_euler = fn["rnea"](q, dq, ddq) + rigid_body_torques(
+        R, vel, om, acc, al, dq, m, com, inertia, ca.DM(np.asarray(arm.model.gravity.linear)))
+    f = ca.Function("tau", [q, dq, ddq, m, r, h], [fn["rnea_load"](q, dq, ddq, m, com, inertia), newton_euler])
+    data = full.model.createData()
+    rng = np.random.default_rng(11)
+    worst = 0.0
+    for _ in range(100):
+        qv = pin.randomConfiguration(full.model)
+        v, a = rng.normal(scale=2.0, size=7), rng.normal(scale=10.0, size=7)
+        ref = pin.rnea(full.model, data, qv, v, a)
+        for ours in f(qv, v, a, body.mass, body.radius, body.height):
+            worst = max(worst, float(np.max(np.abs(np.array(ours).ravel() - ref))))
+    assert worst < TOL
+
+
+def test_robot_nlp_is_shared_by_every_object():
+    """The object is a parameter of the robot NLP: plans of different objects with the same
+    tray offset use one NLP (and, with --compile, one compiled library)."""
+    from toptray.robot.ocp import PARAMS, get_robot_ocp
+
+    assert {"mass", "radius", "height", "friction"} <= set(PARAMS)
+    a = get_robot_ocp(0.05, 2, 0, 1, "ipopt")
+    assert get_robot_ocp(0.05, 2, 0, 1, "ipopt") is a and a.robot.body is None
+
+
 def test_pinocchio_casadi_backend_agrees_when_available(robot):
     pytest.importorskip("pinocchio.casadi")
     a = robot_functions(robot.model, robot.tray_frame, backend="pinocchio")
     b = robot_functions(robot.model, robot.tray_frame, backend="transcription")
     q, v, acc = pin.randomConfiguration(robot.model), np.ones(7), np.ones(7)
     assert np.allclose(np.array(a["rnea"](q, v, acc)), np.array(b["rnea"](q, v, acc)), atol=TOL)
+    load = (0.3, np.array([0.01, -0.02, 0.1]), np.diag([2e-3, 3e-3, 1e-3]))
+    assert np.allclose(np.array(a["rnea_load"](q, v, acc, *load)), np.array(b["rnea_load"](q, v, acc, *load)), atol=TOL)
 
 
 def test_unsupported_joint_types_fail_clearly():

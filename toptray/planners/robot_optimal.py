@@ -250,7 +250,7 @@ def plan_robot(task: Task, *, robot="panda", start_q=None, tray_offset: float = 
 
     tray_traj, tray_info = plan_optimal(task, N=N, interior=interior, solver=solver, warm_start=warm_start, tilt=tilt)
     try:
-        ocp = get_robot_ocp((task.body, tray_offset), N, interior, n_cruise, solver, "compiled" if compile else "stagewise")
+        ocp = get_robot_ocp(tray_offset, N, interior, n_cruise, solver, "compiled" if compile else "stagewise")
     except CompileError as exc:
         raise InvalidInput(f"compiling the robot NLP's derivatives needs a working C compiler: {exc}") from exc
     guess = _reference_for_robot(rob, task, q0, tray_traj, N, n_cruise, interior, solver, warm_start, tilt)

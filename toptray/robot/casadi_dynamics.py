@@ -130,23 +130,28 @@ class CasadiRobot:
             a.append((al_n, aw_n))
         return local, world, v, a
 
-    def rnea(self, q, dq, ddq):
-        """Joint torques tau = M(q) ddq + C(q, dq) dq + g(q) [N m]."""
+    def rnea(self, q, dq, ddq, extra=None):
+        """Joint torques tau = M(q) ddq + C(q, dq) dq + g(q) [N m]. ``extra`` = (joint index
+        i >= 1, mass, com, inertia about the com): one more rigid body fixed to joint i (com and
+        inertia in joint i's frame; they may be CasADi symbols)."""
         g = ca.DM(-np.asarray(self.model.gravity.linear))
         local, _, v, a = self._passes(q, dq, ddq, g)
         n = len(self._joints)
         f = [None] * (n + 1)
-        for i, jt in enumerate(self._joints, start=1):
-            vl, vw = v[i]
-            al, aw = a[i]
-            m, c, Ic = jt["mass"], jt["com"], jt["Ic"]
-            # I v and I a (Pinocchio's Inertia action)
+
+        def body_force(m, c, Ic, vl, vw, al, aw):
+            # I v and I a (Pinocchio's Inertia action), then v x* h = (w x h_l, w x h_w + v x h_l)
             hl = m * (vl - ca.cross(c, vw))
             hw = ca.mtimes(Ic, vw) + ca.cross(c, hl)
             fl = m * (al - ca.cross(c, aw))
             fw = ca.mtimes(Ic, aw) + ca.cross(c, fl)
-            # v x* h = (w x h_l, w x h_w + v x h_l)
-            f[i] = [fl + ca.cross(vw, hl), fw + ca.cross(vw, hw) + ca.cross(vl, hl)]
+            return [fl + ca.cross(vw, hl), fw + ca.cross(vw, hw) + ca.cross(vl, hl)]
+
+        for i, jt in enumerate(self._joints, start=1):
+            f[i] = body_force(jt["mass"], jt["com"], jt["Ic"], *v[i], *a[i])
+            if extra is not None and extra[0] == i:
+                fe = body_force(*extra[1:], *v[i], *a[i])
+                f[i] = [f[i][0] + fe[0], f[i][1] + fe[1]]
         tau = [None] * n
         for i in range(n, 0, -1):
             jt = self._joints[i - 1]
@@ -184,6 +189,31 @@ class CasadiRobot:
         return pos, rot, vel, omega, acc, alpha
 
 
+def rigid_body_torques(rotation, vel, omega, acc, alpha, dq, mass, com, inertia_com, gravity):
+    r"""Joint torques [N m] that carry a rigid body fixed to a frame: tau = J^T w.
+
+    The frame's origin R moves with the world-aligned classical velocity ``vel``, acceleration
+    ``acc``, angular velocity ``omega`` and acceleration ``alpha`` (functions of q, dq, ddq; CasADi
+    SX) and has the orientation ``rotation``; the body has ``mass`` [kg], its centre of mass at
+    ``com`` and the inertia ``inertia_com`` about it (3x3), both in the frame's axes. Newton-Euler
+    about R, world axes, with c = rotation com and I = rotation inertia_com rotation^T:
+
+    .. math::
+
+        f = m (a_R + \alpha \times c + \omega \times (\omega \times c) - g), \qquad
+        n_R = I \alpha + \omega \times (I \omega) + c \times f
+
+    and the wrench (f, n_R) maps to the joints through the frame's world-aligned Jacobian
+    J = d(vel, omega)/d(dq) (exact: both are linear in dq)."""
+    c = ca.mtimes(rotation, com)
+    a_com = acc + ca.cross(alpha, c) + ca.cross(omega, ca.cross(omega, c))
+    f = mass * (a_com - gravity)
+    inertia = ca.mtimes([rotation, inertia_com, rotation.T])
+    n = ca.mtimes(inertia, alpha) + ca.cross(omega, ca.mtimes(inertia, omega)) + ca.cross(c, f)
+    J = ca.jacobian(ca.vertcat(vel, omega), dq)
+    return ca.mtimes(J.T, ca.vertcat(f, n))
+
+
 def _pinocchio_casadi():
     try:
         import pinocchio.casadi as cpin  # noqa: F401
@@ -194,8 +224,11 @@ def _pinocchio_casadi():
 
 
 def robot_functions(model, frame_id: int, backend: str = "auto") -> dict:
-    """CasADi Functions ``rnea(q, dq, ddq) -> tau`` and ``frame(q, dq, ddq) -> (p, R, v, omega,
-    a, alpha)`` (world-aligned classical quantities of ``frame_id``).
+    """CasADi Functions ``rnea(q, dq, ddq) -> tau``, ``frame(q, dq, ddq) -> (p, R, v, omega,
+    a, alpha)`` (world-aligned classical quantities of ``frame_id``) and ``rnea_load(q, dq, ddq,
+    m, c, I) -> tau``: the torques with one more rigid body fixed to the frame (mass m [kg],
+    centre of mass c and inertia I about it in the frame's axes; transcription: inside the RNEA
+    of the frame's joint, pinocchio.casadi: :func:`rigid_body_torques`).
 
     ``backend``: "pinocchio" (``pinocchio.casadi``), "transcription" (this module) or "auto"
     (the first available)."""
@@ -204,6 +237,7 @@ def robot_functions(model, frame_id: int, backend: str = "auto") -> dict:
         raise ImportError("pinocchio.casadi is not available in this pinocchio build")
     n = model.nq
     q, dq, ddq = ca.SX.sym("q", n), ca.SX.sym("dq", n), ca.SX.sym("ddq", n)
+    m, c, Ic = ca.SX.sym("m"), ca.SX.sym("c", 3), ca.SX.sym("I", 3, 3)
     if cpin is not None:
         import pinocchio as pin
 
@@ -218,13 +252,19 @@ def robot_functions(model, frame_id: int, backend: str = "auto") -> dict:
         acc = cpin.getFrameClassicalAcceleration(cmodel, cdata, frame_id, ref)
         out = (M.translation, M.rotation, vel.linear, vel.angular, acc.linear, acc.angular)
         used = "pinocchio.casadi"
+        tau_load = tau + rigid_body_torques(out[1], *out[2:], dq, m, c, Ic, ca.DM(np.asarray(model.gravity.linear)))
     else:
         rob = CasadiRobot(model)
         tau = rob.rnea(q, dq, ddq)
         out = rob.frame_kinematics(frame_id, q, dq, ddq)
         used = "transcription"
+        fp = model.frames[frame_id].placement  # the frame in its joint's frame
+        Rf = ca.DM(fp.rotation)
+        tau_load = rob.rnea(q, dq, ddq, (model.frames[frame_id].parentJoint, m, ca.DM(fp.translation) + ca.mtimes(Rf, c),
+                                         ca.mtimes([Rf, Ic, Rf.T])))
     return {
         "rnea": ca.Function("rnea", [q, dq, ddq], [tau], ["q", "dq", "ddq"], ["tau"]),
+        "rnea_load": ca.Function("rnea_load", [q, dq, ddq, m, c, Ic], [tau_load], ["q", "dq", "ddq", "m", "c", "I"], ["tau"]),
         "frame": ca.Function("frame", [q, dq, ddq], list(out), ["q", "dq", "ddq"], ["p", "R", "v", "omega", "a", "alpha"]),
         "backend": used,
     }

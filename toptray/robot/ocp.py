@@ -15,7 +15,10 @@ jerks the inputs; free final time T:
     |\tau| \le \tau_{max},\ |\dot\tau| \le \dot\tau_{max}, \quad \tau = \mathrm{RNEA}(q, \dot q, \ddot q).
 
 The tray pose, velocity and classical acceleration (p, R, v, omega, a, alpha) come from the
-CasADi kinematics of :mod:`toptray.robot.casadi_dynamics`; the contact conditions are the same
+CasADi kinematics of :mod:`toptray.robot.casadi_dynamics`. The torques are the RNEA of the
+robot with the tray plate and the object as one more body on joint 7 (``rnea_load`` of
+:func:`~toptray.robot.casadi_dynamics.robot_functions`), whose mass, radius and height are
+parameters: one NLP (and one compiled library) serves every object. The contact conditions are the same
 code as in the tray-level problem (:func:`toptray.physics.contact_state`); Cartesian jerk,
 angular jerk and torque rate are the directional derivatives of a, alpha and tau along
 (q', q'', j) (``casadi.jtimes``).
@@ -78,7 +81,7 @@ ROBOT_ATTEMPTS = {
 
 NJ = 7
 NXS, NUS = 3 * NJ + 1, NJ + 1  # (q, dq, ddq, h), (jerk, dh)
-PARAMS = ("p0x", "p0y", "p0z", "e1x", "e1y", "e1z", "e2x", "e2y", "e2z", "radius", "height", "friction",
+PARAMS = ("p0x", "p0y", "p0z", "e1x", "e1y", "e1z", "e2x", "e2y", "e2z", "radius", "height", "friction", "mass",
           "margin", "min_normal", "v_max", "a_max", "j_max", "w_max", "alpha_max", "jr_max", "torque_scale", "h_ref")
 NP = len(PARAMS)
 #: rows of an interior point: line, contact, speed, acceleration, angular velocity and
@@ -195,9 +198,10 @@ class RobotOCP:
         self.blocks = robot_blocks(N, n_cruise)
         K = self.K = len(self.blocks)
         lim = robot.limits
-        fns = robot_functions(robot.model, robot.tray_frame)
+        arm = robot.without_object()  # the object's dynamics enter through parameters, below
+        fns = robot_functions(arm.model, arm.tray_frame)
         self.backend = fns["backend"]
-        frame, rnea = fns["frame"], fns["rnea"]
+        frame = fns["frame"]
 
         P = ca.SX.sym("P", NP)
         prm = dict(zip(PARAMS, ca.vertsplit(P)))
@@ -210,11 +214,13 @@ class RobotOCP:
 
         q, dq, ddq = (ca.SX.sym(n, NJ) for n in ("q", "dq", "ddq"))
         pos, R, vel, omega, acc, alpha = frame(q, dq, ddq)
-        tau = rnea(q, dq, ddq)
+        body = Cylinder.symbolic(prm["radius"], prm["height"], prm["friction"])
+        inertia_com = prm["mass"] * ca.diag(ca.vertcat(*body.gyration_sq))
+        com = ca.vertcat(0, 0, body.com_height)
+        tau = fns["rnea_load"](q, dq, ddq, prm["mass"], com, inertia_com)
         p0 = ca.vertcat(prm["p0x"], prm["p0y"], prm["p0z"])
         e1 = ca.vertcat(prm["e1x"], prm["e1y"], prm["e1z"])
         e2 = ca.vertcat(prm["e2x"], prm["e2y"], prm["e2z"])
-        body = Cylinder.symbolic(prm["radius"], prm["height"], prm["friction"])
         st = contact_state(body, R, omega, alpha, acc, margin=prm["margin"], min_normal_fraction=prm["min_normal"])
         common = ca.vertcat(
             ca.dot(e1, pos - p0), ca.dot(e2, pos - p0), st.lift, st.tipping, st.sliding, st.torsion,
@@ -329,7 +335,7 @@ class RobotOCP:
         e1 /= np.linalg.norm(e1)
         e2 = np.cross(u, e1)
         b = task.body
-        return np.array([*start, *e1, *e2, b.radius, b.height, b.friction, margin, max(margin, task.min_normal_fraction),
+        return np.array([*start, *e1, *e2, b.radius, b.height, b.friction, b.mass, margin, max(margin, task.min_normal_fraction),
                          limits.velocity, limits.acceleration, limits.jerk, limits.angular_velocity,
                          limits.angular_acceleration, limits.angular_jerk, torque_scale, h_ref])
 
@@ -419,10 +425,10 @@ class RobotOCP:
 
 
 @functools.lru_cache(maxsize=4)
-def get_robot_ocp(robot_key, N: int, interior: int, n_cruise: int, solver: str, derivatives: str = "stagewise"):
-    """The robot NLP for a robot (``robot_key`` = (PandaTray-building arguments)), a shape and a
-    way of evaluating the derivatives (see :class:`RobotOCP`)."""
+def get_robot_ocp(tray_offset: float, N: int, interior: int, n_cruise: int, solver: str, derivatives: str = "stagewise"):
+    """The robot NLP for the Panda with the tray at ``tray_offset`` [m], a shape and a way of
+    evaluating the derivatives (see :class:`RobotOCP`); the object is a parameter, so one NLP
+    serves every object."""
     from .panda import load_panda
 
-    body, offset = robot_key
-    return RobotOCP(load_panda(body, offset), N, interior, n_cruise, solver, derivatives=derivatives)
+    return RobotOCP(load_panda(None, tray_offset), N, interior, n_cruise, solver, derivatives=derivatives)

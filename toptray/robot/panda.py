@@ -95,29 +95,39 @@ def urdf_path() -> str:
     raise FileNotFoundError("the Panda URDF of example-robot-data was not found (pip install example-robot-data)")
 
 
-def payload_inertia(body: Cylinder, tray_mass: float = DEFAULT_TRAY_MASS, tray_side: float = DEFAULT_TRAY_SIDE):
-    """Inertia of tray plate + object about R in the tray frame, as a ``pinocchio.Inertia``."""
+def payload_inertia(body: Cylinder | None, tray_mass: float = DEFAULT_TRAY_MASS, tray_side: float = DEFAULT_TRAY_SIDE):
+    """Inertia of tray plate + object about R in the tray frame, as a ``pinocchio.Inertia``
+    (``body`` None: the tray plate alone)."""
     import pinocchio as pin
 
-    m_obj = body.mass
-    I_obj = pin.Inertia(m_obj, np.array([0.0, 0.0, body.com_height]), body.inertia_com)
     I_tray = pin.Inertia(
         tray_mass, np.zeros(3),
         np.diag([tray_mass * tray_side**2 / 12, tray_mass * tray_side**2 / 12, tray_mass * tray_side**2 / 6]),
     )
+    if body is None:
+        return I_tray
+    I_obj = pin.Inertia(body.mass, np.array([0.0, 0.0, body.com_height]), body.inertia_com)
     return I_obj + I_tray
 
 
 @dataclass
 class PandaTray:
     """The Panda with the tray: ``model`` (pinocchio.Model, 7 joints, payload included),
-    ``tray_frame`` id, the flange-to-tray ``tray_offset`` [m] and the joint ``limits``."""
+    ``tray_frame`` id, the flange-to-tray ``tray_offset`` [m], the object ``body`` on the tray
+    (None: the tray plate alone), the joint ``limits`` and the plate's mass [kg] and side [m]."""
 
     model: object
     tray_frame: int
     tray_offset: float
-    body: Cylinder
+    body: Cylinder | None
     limits: JointLimits = field(default_factory=lambda: PANDA_LIMITS)
+    tray_mass: float = DEFAULT_TRAY_MASS
+    tray_side: float = DEFAULT_TRAY_SIDE
+
+    def without_object(self) -> "PandaTray":
+        """The same robot and tray with no object on the tray (the robot NLP adds the object's
+        dynamics from parameters: ``rnea_load`` of :func:`toptray.robot.casadi_dynamics.robot_functions`)."""
+        return load_panda(None, self.tray_offset, self.tray_mass, self.tray_side, self.limits)
 
     @property
     def nq(self) -> int:
@@ -136,9 +146,10 @@ def _arm_model():
     return pin.buildReducedModel(full, lock, pin.neutral(full))
 
 
-def load_panda(body: Cylinder, tray_offset: float = DEFAULT_TRAY_OFFSET, tray_mass: float = DEFAULT_TRAY_MASS,
+def load_panda(body: Cylinder | None, tray_offset: float = DEFAULT_TRAY_OFFSET, tray_mass: float = DEFAULT_TRAY_MASS,
                tray_side: float = DEFAULT_TRAY_SIDE, limits: JointLimits = PANDA_LIMITS) -> PandaTray:
-    """The Panda model with the tray frame and the payload of ``body`` on its tray."""
+    """The Panda model with the tray frame and the payload of ``body`` on its tray (None: the
+    tray plate alone)."""
     import pinocchio as pin
 
     model = pin.Model(_arm_model())
@@ -149,7 +160,7 @@ def load_panda(body: Cylinder, tray_offset: float = DEFAULT_TRAY_OFFSET, tray_ma
     # the published limits replace the URDF's
     model.lowerPositionLimit, model.upperPositionLimit = limits.position_min.copy(), limits.position_max.copy()
     model.velocityLimit, model.effortLimit = limits.velocity.copy(), limits.torque.copy()
-    return PandaTray(model, model.getFrameId(TRAY_FRAME), tray_offset, body, limits)
+    return PandaTray(model, model.getFrameId(TRAY_FRAME), tray_offset, body, limits, tray_mass, tray_side)
 
 
 def ready_configuration(robot: PandaTray) -> np.ndarray:
