@@ -140,7 +140,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="distance of the object's base centre above the flange along its axis [m] (default 0.05)")
     g.add_argument("--compile", action="store_true",
                    help="evaluate the robot NLP's stage derivatives as compiled C (needs a C compiler; the first plan for "
-                   "an object compiles for about a minute and a half, later ones load from $TOPTRAY_CACHE or ~/.cache/toptray)")
+                   "a tray offset compiles for about a minute and a half, later ones (any object) load from $TOPTRAY_CACHE or "
+                   "~/.cache/toptray)")
 
     pc = sub.add_parser("check", help="check a trajectory CSV independently (finite differences of its poses)",
                         formatter_class=argparse.RawDescriptionHelpFormatter,

@@ -5,7 +5,8 @@ graphs (~430k and ~120k instructions for the Panda) that IPOPT evaluates for eve
 every iteration. Compiled with ``cc -O1`` they run 3x and 6x faster than CasADi's virtual
 machine (measured on the paper's experiment), but compiling takes about a minute and a half,
 so the shared libraries are kept in a cache folder, named by a hash of their C source, the
-compiler flags and the CasADi version: the same robot, payload and mesh shape compile once.
+compiler flags and the CasADi version: the same robot, tray offset and mesh shape compile once
+(the object on the tray is a parameter of the NLP).
 
 Cache folder: ``$TOPTRAY_CACHE`` or ``~/.cache/toptray``. Compiler: ``$CC`` or ``cc``.
 """
