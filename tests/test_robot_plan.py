@@ -264,3 +264,28 @@ def test_a_failed_robot_solve_is_followed_by_the_next_solver_in_order(monkeypatc
     assert not rounds[0]["success"] and rounds[0]["iterations"] == 1
     assert rounds[0]["status"] == f"Maximum_Iterations_Exceeded ({first}; re-solved, {second})"
     assert rounds[1]["success"] and rounds[1]["status"] == "Solve_Succeeded"
+
+
+@pytest.mark.slow
+def test_robot_plan_restarts_from_the_other_tray_level_start_when_no_try_converges(monkeypatch):
+    """The first start's solves are made to report no convergence: the plan is made again
+    from the ``scurve`` start's tray-level plan, its rounds say so, and it passes the checks."""
+    import toptray.planners.robot_optimal as rp
+
+    real, calls = rp._solve_rounds, []
+
+    def first_start_fails(*args, **kwargs):
+        out = real(*args, **kwargs)
+        calls.append(out)
+        if len(calls) == 1:
+            for r in out["rounds"]:
+                r.update(success=False, status="Maximum_Iterations_Exceeded (forced by the test)")
+            out["first_converged"] = False
+        return out
+
+    monkeypatch.setattr(rp, "_solve_rounds", first_start_fails)
+    res = plan(paper_task(), "optimal", robot="panda")
+    assert len(calls) == 2
+    starts = [r["start"] for r in res.info["rounds"]]
+    assert starts[0] == "paper" and starts[-1] == "scurve" and "scurve" in starts
+    assert res.status.value == "optimal" and res.check.passed, res.message

@@ -19,7 +19,11 @@ Procedure:
    tray-level planner does: the contact margin, the Cartesian limits and the torque limits
    (``torque_scale``) and the joint velocity limits (``velocity_scale``) are divided by their
    measured excess on the exact 1 kHz samples and the problem is re-solved with a primal-dual
-   warm start.
+   warm start. Every solve tries the solvers of :data:`toptray.robot.ocp.ROBOT_ATTEMPTS` in
+   turn until one converges.
+5. **Second start.** If no try of the first solve converged, steps 3-4 are repeated from the
+   tray-level plan of the other analytic warm start (``scurve`` after ``paper`` and vice versa);
+   every round of ``info["rounds"]`` names its ``start``.
 """
 
 from __future__ import annotations
@@ -228,43 +232,15 @@ def _reference_for_robot(rob, task, q0, tray_traj, N, n_cruise, interior, solver
     return best
 
 
-def plan_robot(task: Task, *, robot="panda", start_q=None, tray_offset: float = DEFAULT_TRAY_OFFSET, N: int = DEFAULT_ROBOT_N,
-               interior: int = DEFAULT_INTERIOR, n_cruise: int = N_CRUISE, solver: str = "ipopt",
-               warm_start: str = "paper", tilt: bool = True, max_rounds: int = MAX_ROUNDS, compile: bool = False):
-    """Time-optimal joint plan of the Panda for ``task`` (see the module docstring).
-    ``compile``: the NLP's stage derivatives as compiled C (:mod:`toptray.robot.compiled`).
-    Returns (JointTrajectory, info); ``info["start"]`` is the actual start point of R."""
-    if robot != "panda":
-        raise InvalidInput(f"unknown robot {robot!r} (choose from panda)")
-    if solver != "ipopt":
-        # the robot NLP's final-pose constraints follow the last stage, which fatrop's structure
-        # detection has not been shown to accept; refused rather than untested
-        raise InvalidInput(f"robot plans are solved with ipopt only, got solver {solver!r}")
-    if not (np.isfinite(tray_offset) and 0.0 <= tray_offset <= 0.5):
-        raise InvalidInput(f"tray offset must be in [0, 0.5] m, got {tray_offset!r}")
-    rob = load_panda(task.body, tray_offset)
-    q0 = start_configuration(rob, start_q)
-    p0, _ = tray_pose(rob, q0)
-    task = task.replace(start=p0)
-    reachability(rob, task, q0)
-
-    tray_traj, tray_info = plan_optimal(task, N=N, interior=interior, solver=solver, warm_start=warm_start, tilt=tilt)
-    try:
-        ocp = get_robot_ocp(tray_offset, N, interior, n_cruise, solver, "compiled" if compile else "stagewise")
-    except CompileError as exc:
-        raise InvalidInput(f"compiling the robot NLP's derivatives needs a working C compiler: {exc}") from exc
-    guess = _reference_for_robot(rob, task, q0, tray_traj, N, n_cruise, interior, solver, warm_start, tilt)
-    durations, layout_ok, (Q, DQ, DDQ, jerk), guess_limits = guess
-    X0 = np.column_stack([Q, DQ, DDQ, np.append(durations, durations[-1])])
-    U0 = np.column_stack([jerk, np.append(np.diff(durations), 0.0)])
-    w0 = ocp.pack(X0, U0)
-    h_ref = float(np.max(durations[1:-1])) if durations.size > 2 else tray_traj.duration
-    ramp_max = h_ref if layout_ok else np.inf
+def _solve_rounds(ocp, rob, task, q0, w0, h_ref, ramp_max, max_rounds):
+    """The robot NLP from the guess ``w0``, checked at 1 kHz and tightened (at most
+    ``max_rounds`` times); every solve tries ROBOT_ATTEMPTS in turn until one converges.
+    Returns the last trajectory and solution, the rounds, whether the first solve converged
+    and the tightened margin, torque and velocity scales and position margin."""
     end = task.start + task.delta
-
     margin, limits, torque_scale, velocity_scale = task.margin, task.limits, 1.0, 1.0
     pos_margin = np.zeros(NJ)
-    rounds, lam, traj, sol = [], None, None, None
+    rounds, lam, traj, sol, first_converged = [], None, None, None, False
     for rnd in range(max_rounds + 1):
         params = ocp.params(task, task.start, margin, limits, torque_scale, h_ref)
         lbx, ubx = ocp.bounds(q0, ramp_max, velocity_scale, pos_margin)
@@ -285,6 +261,7 @@ def plan_robot(task: Task, *, robot="panda", start_q=None, tray_offset: float = 
         rounds.append({"status": sol["status"], "success": sol["success"], "iterations": sol["iterations"],
                        "solve_time": sol["solve_time"], "margin": margin, "torque_scale": torque_scale,
                        "velocity_scale": velocity_scale})
+        first_converged = first_converged or (rnd == 0 and sol["success"])
         if not np.all(np.isfinite(sol["w"])):
             traj = None
             break
@@ -317,6 +294,59 @@ def plan_robot(task: Task, *, robot="panda", start_q=None, tray_offset: float = 
         if changes:
             limits = replace(limits, **changes)
         w0, lam = sol["w"], sol["lam"]
+    return {"traj": traj, "sol": sol, "rounds": rounds, "first_converged": first_converged, "margin": margin,
+            "torque_scale": torque_scale, "velocity_scale": velocity_scale, "position_margin": pos_margin}
+
+
+def plan_robot(task: Task, *, robot="panda", start_q=None, tray_offset: float = DEFAULT_TRAY_OFFSET, N: int = DEFAULT_ROBOT_N,
+               interior: int = DEFAULT_INTERIOR, n_cruise: int = N_CRUISE, solver: str = "ipopt",
+               warm_start: str = "paper", tilt: bool = True, max_rounds: int = MAX_ROUNDS, compile: bool = False):
+    """Time-optimal joint plan of the Panda for ``task`` (see the module docstring).
+    ``compile``: the NLP's stage derivatives as compiled C (:mod:`toptray.robot.compiled`).
+    Returns (JointTrajectory, info); ``info["start"]`` is the actual start point of R."""
+    if robot != "panda":
+        raise InvalidInput(f"unknown robot {robot!r} (choose from panda)")
+    if solver != "ipopt":
+        # the robot NLP's final-pose constraints follow the last stage, which fatrop's structure
+        # detection has not been shown to accept; refused rather than untested
+        raise InvalidInput(f"robot plans are solved with ipopt only, got solver {solver!r}")
+    if not (np.isfinite(tray_offset) and 0.0 <= tray_offset <= 0.5):
+        raise InvalidInput(f"tray offset must be in [0, 0.5] m, got {tray_offset!r}")
+    rob = load_panda(task.body, tray_offset)
+    q0 = start_configuration(rob, start_q)
+    p0, _ = tray_pose(rob, q0)
+    task = task.replace(start=p0)
+    reachability(rob, task, q0)
+
+    try:
+        ocp = get_robot_ocp(tray_offset, N, interior, n_cruise, solver, "compiled" if compile else "stagewise")
+    except CompileError as exc:
+        raise InvalidInput(f"compiling the robot NLP's derivatives needs a working C compiler: {exc}") from exc
+    # starts: the requested warm start, then, only if no try of the first solve converged, the
+    # other analytic start of the tray-level plan. The robot NLP is chaotic for IPOPT: measured on
+    # a 12 mm x 0.15 m cylinder on the paper's line, all three tries from the `paper` start's
+    # guess failed (1000, 175, 1000 iterations) while the `scurve` start's tray-level optimum,
+    # equal to 1e-9 s, gave a guess from which the first try converged in 292 iterations.
+    starts = [warm_start] + ([s for s in ("paper", "scurve") if s != warm_start] if warm_start != "cold" else [])
+    rounds = []
+    for start in starts:
+        tray_traj, tray_info = plan_optimal(task, N=N, interior=interior, solver=solver, warm_start=start, tilt=tilt)
+        guess = _reference_for_robot(rob, task, q0, tray_traj, N, n_cruise, interior, solver, start, tilt)
+        durations, layout_ok, (Q, DQ, DDQ, jerk), guess_limits = guess
+        X0 = np.column_stack([Q, DQ, DDQ, np.append(durations, durations[-1])])
+        U0 = np.column_stack([jerk, np.append(np.diff(durations), 0.0)])
+        w0 = ocp.pack(X0, U0)
+        h_ref = float(np.max(durations[1:-1])) if durations.size > 2 else tray_traj.duration
+        ramp_max = h_ref if layout_ok else np.inf
+        out = _solve_rounds(ocp, rob, task, q0, w0, h_ref, ramp_max, max_rounds)
+        for r in out["rounds"]:
+            r["start"] = start
+        rounds += out["rounds"]
+        if out["first_converged"]:
+            break
+    traj, sol = out["traj"], out["sol"]
+    margin, torque_scale, velocity_scale, pos_margin = (out[k] for k in ("margin", "torque_scale", "velocity_scale",
+                                                                          "position_margin"))
 
     info = {
         "robot": "panda",

@@ -66,6 +66,10 @@ from .compiled import compiled
 #: then took tiny steps for tens of iterations. Measured (iterations of the first tightening
 #: round): paper's experiment 77 -> 25, the sideways line 31 -> 10, the same T*.
 ROBOT_WARM_START_OPTIONS = {k: (1e-3 if ("push" in k or "frac" in k) else v) for k, v in WARM_START_OPTIONS.items()}
+#: IPOPT's iteration cap of one robot solve: the converged first solves measured on 12 lines and
+#: objects took 63-462 iterations (median about 160); a try that fails costs up to this many
+#: (about 50 ms each) before the next try or start
+ROBOT_MAX_ITER = 600
 #: the tries of a robot solve, in order, and the IPOPT options each changes; a try is made only
 #: when the ones before it failed. The first (also the globalization of the warm start) globalizes
 #: IPOPT's adaptive barrier update by the KKT error: measured on 6 lines (the 4 of bench_robot.py,
@@ -296,7 +300,7 @@ class RobotOCP:
         self._eq = np.array(eq)
         if solver == "ipopt":
             opts = {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes", "ipopt.tol": 1e-8,
-                    "ipopt.constr_viol_tol": 1e-9, "ipopt.max_iter": 1000, "ipopt.mu_strategy": "adaptive",
+                    "ipopt.constr_viol_tol": 1e-9, "ipopt.max_iter": ROBOT_MAX_ITER, "ipopt.mu_strategy": "adaptive",
                     "ipopt.adaptive_mu_globalization": "kkt-error"}
             if derivatives != "auto":
                 d = stage_derivatives(step, stage_path, final, REG_ROBOT)
