@@ -78,7 +78,7 @@ WARM_START_OPTIONS = {
 #: IPOPT options of the last try of a failed start (see :attr:`TrayOCP.robust_solver`)
 ROBUST_OPTIONS = {"ipopt.mu_strategy": "monotone", "ipopt.mu_init": 0.1}
 #: iteration cap of each quasi-Newton try of a start: most converging quasi-Newton solves took
-#: under 300 iterations on a grid of 48 tasks (see :attr:`TrayOCP.quasi_newton_solver`)
+#: under 300 iterations on a grid of 48 tasks (see :meth:`TrayOCP.attempt_solver`)
 QUASI_NEWTON_MAX_ITER = 300
 _LBFGS = {
     "ipopt.hessian_approximation": "limited-memory",
@@ -86,7 +86,7 @@ _LBFGS = {
     "ipopt.max_iter": QUASI_NEWTON_MAX_ITER,
 }
 #: the tries of one start, in order, and the IPOPT options each changes (see
-#: :attr:`TrayOCP.quasi_newton_solver`); a try is made only when the ones before it failed
+#: :meth:`TrayOCP.attempt_solver`); a try is made only when the ones before it failed
 ATTEMPTS = {
     # limited-memory BFGS, the barrier update globalized by the KKT error
     "quasi-newton": {**_LBFGS, "ipopt.adaptive_mu_globalization": "kkt-error"},
@@ -490,11 +490,13 @@ class TrayOCP:
         on most iterations) and its adaptive barrier update often drops mu early and then crawls.
         Measured on 48 tasks (6 lines, r = 3-10 mm, h = 0.15-0.3 m; first solve of the paper
         start): the exact Hessian took a median of 166 iterations and did not converge on 2
-        tasks; BFGS with the KKT-error globalization a median of 51, 5 tasks not converged, 6
-        more over 300 iterations; BFGS with the filter globalization converged on all of those
-        11 within 300 but on 8 others not. The whole plans' optima agree (mean excess over the
-        best of the variants: 0.15 % exact, 0.10 % BFGS), different local optima either way by up
-        to 3.6 %."""
+        tasks; BFGS with the KKT-error globalization a median of 57, 5 tasks not converged, 6
+        more over 300 iterations; of those 11, BFGS with the filter globalization converged
+        within 300 on 7, the exact Hessian on the other 4. The whole plans of this order of
+        tries: median NLP time 0.27 s against 1.60 s with the exact Hessian alone, the optima
+        0.08 % shorter on average (different local optima either way, from -3.6 % to +0.2 %);
+        on 40 seeded random tasks (not used to choose the order) 0.42 s against 0.91 s, the
+        optima 0.07 % longer on average (-0.9 % to +1.3 %)."""
         if self.solver_name != "ipopt":
             return self.solver
         if attempt not in ATTEMPTS:
