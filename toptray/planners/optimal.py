@@ -65,6 +65,17 @@ TIGHTEN_TARGET = 1e-6
 #: tasks, see toptray.ocp.TrayOCP.attempt_solver: 151 solves with 1.0, 113 with 1.2, T* longer
 #: by 0.007 % on average, at most 0.015 %)
 TIGHTEN_OVERSHOOT = 1.2
+
+
+def tightened(bound: float, rho: float) -> float:
+    """A bound exceeded by the ratio rho at 1 kHz, tightened for the next solve: bound /
+    rho ** TIGHTEN_OVERSHOOT, and 1e-7 relative more so that the re-solve does not land on it."""
+    return bound / rho**TIGHTEN_OVERSHOOT * (1.0 - 1e-7)
+
+
+def tightened_margin(margin: float, rho: float) -> float:
+    """The contact margin F for a contact excess rho: the support (1 - F) is :func:`tightened`."""
+    return 1.0 - tightened(1.0 - margin, rho)
 MAX_ROUNDS = 5
 #: a converged optimum may exceed the fastest analytic plan by this much relative before it is
 #: reported as a worse local optimum. The NLP is non-convex and nearly degenerate where the
@@ -240,9 +251,8 @@ def _solve_from(task, ocp, start_name, ref_traj, ref_info, tilt, roll, max_round
         if rho_contact <= 1 + TIGHTEN_TARGET and all(r <= 1 + TIGHTEN_TARGET for r in rho.values()):
             break
         if rho_contact > 1 + TIGHTEN_TARGET:
-            margin = 1.0 - (1.0 - margin) / rho_contact**TIGHTEN_OVERSHOOT * (1.0 - 1e-7)
-        changes = {k: getattr(limits, k) / r**TIGHTEN_OVERSHOOT * (1.0 - 1e-7) for k, r in rho.items()
-                   if r > 1 + TIGHTEN_TARGET}
+            margin = tightened_margin(margin, rho_contact)
+        changes = {k: tightened(getattr(limits, k), r) for k, r in rho.items() if r > 1 + TIGHTEN_TARGET}
         if changes:
             limits = replace(limits, **changes)
         w0, lam = sol.w, (sol.lam_x, sol.lam_g)

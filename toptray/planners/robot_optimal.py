@@ -40,7 +40,7 @@ from ..robot.ik import joint_limit_margin, solve_ik, solve_ik_pose, tray_pose
 from ..robot.ocp import NJ, ROBOT_ATTEMPTS, get_robot_ocp
 from ..robot.panda import DEFAULT_TRAY_OFFSET, load_panda, ready_configuration
 from ..robot.trajectory import JointTrajectory
-from .optimal import DEFAULT_INTERIOR, MAX_ROUNDS, TIGHTEN_OVERSHOOT, TIGHTEN_TARGET, plan_optimal
+from .optimal import DEFAULT_INTERIOR, MAX_ROUNDS, TIGHTEN_TARGET, plan_optimal, tightened, tightened_margin
 
 #: the base centre may leave the line between the points where the OCP holds it on the line;
 #: 0.1 mm is the Panda's pose repeatability (Franka datasheet: +-0.1 mm)
@@ -281,16 +281,15 @@ def _solve_rounds(ocp, rob, task, q0, w0, h_ref, ramp_max, max_rounds):
         pos_out = bool(np.any(over > 0.0))
         pos_margin = pos_margin + 2.0 * np.maximum(over, 0.0)
         if rho_dq > 1 + TIGHTEN_TARGET:
-            velocity_scale = velocity_scale / rho_dq**TIGHTEN_OVERSHOOT * (1.0 - 1e-7)
+            velocity_scale = tightened(velocity_scale, rho_dq)
         done = not pos_out and rho_dq <= 1 + TIGHTEN_TARGET and rho_contact <= 1 + TIGHTEN_TARGET and rho_tau <= 1 + TIGHTEN_TARGET and all(r <= 1 + TIGHTEN_TARGET for r in rho.values())
         if done:
             break
         if rho_contact > 1 + TIGHTEN_TARGET:
-            margin = 1.0 - (1.0 - margin) / rho_contact**TIGHTEN_OVERSHOOT * (1.0 - 1e-7)
+            margin = tightened_margin(margin, rho_contact)
         if rho_tau > 1 + TIGHTEN_TARGET:
-            torque_scale = torque_scale / rho_tau**TIGHTEN_OVERSHOOT * (1.0 - 1e-7)
-        changes = {k: getattr(limits, k) / r**TIGHTEN_OVERSHOOT * (1.0 - 1e-7) for k, r in rho.items()
-                   if r > 1 + TIGHTEN_TARGET}
+            torque_scale = tightened(torque_scale, rho_tau)
+        changes = {k: tightened(getattr(limits, k), r) for k, r in rho.items() if r > 1 + TIGHTEN_TARGET}
         if changes:
             limits = replace(limits, **changes)
         w0, lam = sol["w"], sol["lam"]
