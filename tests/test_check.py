@@ -33,6 +33,10 @@ def test_tighter_limits_are_reported():
     slow = Task(task.delta, task.body, Limits(velocity=0.3))
     rep = check_samples(res.trajectory.sample_1khz(), slow)
     assert any(v.startswith("speed") for v in rep.violations)
+    # the message gives the relative excess (readable where value and limit agree to 6 digits)
+    (speed,) = [v for v in rep.violations if v.startswith("speed")]
+    excess = rep.metrics["max_speed"] / 0.3 - 1
+    assert f"by {excess:.2g} relative" in speed
 
 
 def test_wrong_target_and_nan_are_reported():

@@ -153,7 +153,8 @@ def check_samples(
         worst, tt = _worst(mag, t)
         metrics["max_" + name.replace(" ", "_")] = worst
         if worst > limit * (1.0 + limit_tol):
-            viol.append(f"{name} {worst:.6g} exceeds its limit {limit:.6g} at t = {tt:.4f} s")
+            viol.append(f"{name} {worst:.6g} exceeds its limit {limit:.6g} by {worst / limit - 1:.2g} relative "
+                        f"at t = {tt:.4f} s")
 
     # the task itself
     u = task.direction
