@@ -214,12 +214,12 @@ def _solve_from(task, ocp, start_name, ref_traj, ref_info, tilt, roll, max_round
     for rnd in range(max_rounds + 1):
         params = ocp.params(task, margin, limits, h_ref, scale)
         lbx, ubx = ocp.bounds(task, limits, tilt=tilt, roll=roll, ramp_max=h_ref)
-        def solve(attempt, *args):
-            sol = ocp.solve(params, lbx, ubx, w0, *args, attempt=attempt)
+        def solve(attempt, multipliers=(None, None)):
+            sol = ocp.solve(params, lbx, ubx, w0, *multipliers, attempt=attempt)
             budget.spend(sol.iterations)
             extra = {}
             if ocp.solver_name == "ipopt":
-                warm = bool(args) and args[0] is not None
+                warm = multipliers[0] is not None
                 extra["attempt"] = "warm start" if warm else attempt
                 extra["hessian"] = "limited-memory" if not warm and attempt.startswith("quasi-newton") else "exact"
                 if attempt == "monotone" and not warm:
@@ -229,7 +229,7 @@ def _solve_from(task, ocp, start_name, ref_traj, ref_info, tilt, roll, max_round
             return sol
 
         tries = list(ATTEMPTS)
-        sol = solve(tries[0], *lam)
+        sol = solve(tries[0], lam)
         if rnd == 0 and ocp.solver_name == "ipopt":
             # the further tries of this start (toptray.ocp.ATTEMPTS)
             for attempt in tries[1:]:
