@@ -65,15 +65,21 @@ PATH_NAMES = ("lift", "tipping", "sliding", "torsion", "angular_velocity", "angu
 NPATH = len(PATH_NAMES)
 #: weight of the jerk regularization relative to the time (in units of h_ref)
 REG = 1e-9
+#: how far [scaled units] the primal-dual warm start moves the previous optimum's variables,
+#: slacks and multipliers into their bounds: a tightening round changes the contact margin by
+#: about 0.15 %, so the previous optimum is nearly feasible and nearly optimal. Measured on 48
+#: tasks (6 lines, r = 3-10 mm, h = 0.15-0.3 m): 41 warm rounds took 644 iterations with 1e-8,
+#: 502 with 1e-10, the same T* (to 1e-9 relative); the paper's experiment 7 -> 3 (1e-12: 4).
+WARM_START_PUSH = 1e-10
 #: IPOPT options of the primal-dual warm start (re-solves from a previous optimum)
 WARM_START_OPTIONS = {
     "ipopt.warm_start_init_point": "yes",
     "ipopt.mu_init": 1e-6,
-    "ipopt.warm_start_bound_push": 1e-8,
-    "ipopt.warm_start_bound_frac": 1e-8,
-    "ipopt.warm_start_slack_bound_push": 1e-8,
-    "ipopt.warm_start_slack_bound_frac": 1e-8,
-    "ipopt.warm_start_mult_bound_push": 1e-8,
+    "ipopt.warm_start_bound_push": WARM_START_PUSH,
+    "ipopt.warm_start_bound_frac": WARM_START_PUSH,
+    "ipopt.warm_start_slack_bound_push": WARM_START_PUSH,
+    "ipopt.warm_start_slack_bound_frac": WARM_START_PUSH,
+    "ipopt.warm_start_mult_bound_push": WARM_START_PUSH,
 }
 #: IPOPT options of the last try of a failed start (see :attr:`TrayOCP.robust_solver`)
 ROBUST_OPTIONS = {"ipopt.mu_strategy": "monotone", "ipopt.mu_init": 0.1}
