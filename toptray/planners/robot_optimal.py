@@ -207,17 +207,18 @@ def _reference_for_robot(rob, task, q0, tray_traj, N, n_cruise, interior, solver
     """Warm start of the robot NLP: the tray-level optimum, re-planned with Cartesian limits
     scaled down by the joint limits' excess along it (velocity limits by the joint-velocity
     excess, acceleration by the acceleration/torque excess, jerk by the jerk/torque-rate
-    excess), at most ``rounds`` times; a start within the joint limits keeps IPOPT out of
-    the far infeasible region."""
+    excess), until the joint limits hold along it or ``rounds`` plans have been evaluated
+    (``rounds`` - 1 re-plans); a start within the joint limits keeps IPOPT out of the far
+    infeasible region."""
     lim = task.limits
     best = None
-    for _ in range(rounds):
+    for i in range(rounds):
         durations, layout_ok = _robot_mesh(tray_traj, N, n_cruise)
         states = _warm_start(rob, tray_traj, durations, q0)
         r = joint_ratios(rob, durations, *states)
         best = (durations, layout_ok, states, lim)
-        if max(r.values()) <= 1.0:
-            break
+        if max(r.values()) <= 1.0 or i + 1 == rounds:
+            break  # (no re-plan after the last evaluation: it would never be used)
         sv = max(1.0, r["velocity"]) * 1.02
         sa = max(1.0, r["acceleration"], np.sqrt(r["torque"])) * 1.02
         sj = max(1.0, r["jerk"], r["torque_rate"]) * 1.02
