@@ -28,6 +28,30 @@ def test_no_tilt_optimum_is_the_exact_scurve(name):
     assert res.check.metrics["max_tilt_deg"] == 0.0
 
 
+def test_level_tray_plan_writes_nothing_to_stderr(capfd):
+    """CasADi counts the fixed tilt states as equalities and warned on every level-tray solve
+    that the NLP is overconstrained (673 for 500 variables at N = 15): a false alarm, as IPOPT
+    removes fixed variables. The solve must stay silent (capfd: Python's and the C level's)."""
+    res = plan(paper_task(), "optimal", tilt=False)
+    assert res.status is Status.OPTIMAL, res.message
+    err = capfd.readouterr().err
+    assert err == "", err
+
+
+def test_other_stderr_output_of_a_solve_passes_through(capsys):
+    """Only the false alarm is dropped; anything else written to stderr during a solve is kept,
+    in order."""
+    import sys
+
+    from toptray.ocp import FIXED_VARIABLE_WARNING, without_fixed_variable_warning
+
+    with without_fixed_variable_warning():
+        sys.stderr.write("first\n")
+        sys.stderr.write(f'CasADi - WARNING("{FIXED_VARIABLE_WARNING}: There are 9 equality constraints")\n')
+        sys.stderr.write("CasADi - WARNING(something else)\n")
+    assert capsys.readouterr().err == "first\nCasADi - WARNING(something else)\n"
+
+
 @pytest.mark.parametrize("name", sorted(LINES))
 def test_optimal_never_slower_than_paper_or_scurve_and_feasible_at_1khz(name, tmp_path):
     task = line_task(name)

@@ -42,7 +42,10 @@ through parameters and bounds.
 
 from __future__ import annotations
 
+import contextlib
 import functools
+import io
+import sys
 import time
 from dataclasses import dataclass
 
@@ -234,6 +237,27 @@ SOLVE_WALL_TIME = 60.0
 MAX_ITER = 1000
 
 
+#: CasADi's warning when the equalities and the fixed variables (lbx = ubx) together outnumber
+#: the variables: a false alarm for these NLPs, whose fixed variables IPOPT removes (its
+#: fixed_variable_treatment make_parameter). It appears on every level-tray solve (the tilt
+#: states fixed to zero: 673 "equalities" for 500 variables at N = 15).
+FIXED_VARIABLE_WARNING = "NLP is overconstrained"
+
+
+@contextlib.contextmanager
+def without_fixed_variable_warning():
+    """Pass on everything CasADi writes to ``sys.stderr`` inside the block except the lines of
+    :data:`FIXED_VARIABLE_WARNING`."""
+    buf, real = io.StringIO(), sys.stderr
+    try:
+        with contextlib.redirect_stderr(buf):
+            yield
+    finally:
+        kept = [line for line in buf.getvalue().splitlines(keepends=True) if FIXED_VARIABLE_WARNING not in line]
+        if kept:
+            real.write("".join(kept))
+
+
 def scaled_solve(solver, w0, lbx, ubx, sc, params, lbg, ubg, lam=None, deadline=None):
     """Call ``solver`` on the scaled variables (physical = scaled * ``sc``) from the physical
     guess ``w0`` clipped to its bounds; ``lam`` = (lam_x, lam_g) of a previous solve, if any;
@@ -245,7 +269,8 @@ def scaled_solve(solver, w0, lbx, ubx, sc, params, lbg, ubg, lam=None, deadline=
         args.update(lam_x0=lam[0], lam_g0=lam[1])
 
     def call():
-        sol = solver(**args)
+        with without_fixed_variable_warning():
+            sol = solver(**args)
         return ({k: np.array(sol[k]).ravel() for k in ("x", "g", "lam_x", "lam_g")}, float(sol["f"]),
                 dict(solver.stats()))
 
