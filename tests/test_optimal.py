@@ -216,6 +216,31 @@ def test_a_failed_try_of_a_start_is_followed_by_the_next_solver_in_order(monkeyp
     assert res.duration == pytest.approx(plan(paper_task(), "optimal").duration, rel=1e-6)
 
 
+def test_a_stalled_quasi_newton_try_is_finished_by_the_exact_hessian(monkeypatch):
+    """A quasi-Newton try that ends at IPOPT's acceptable level (a stall, made to happen here
+    by loose acceptable criteria) is reported as not converged and finished from where it
+    stopped by the exact-Hessian warm start, which reaches the full tolerance: the plan is the
+    same optimum as the default solve of the paper's experiment."""
+    import toptray.ocp as ocp_mod
+    import toptray.planners.optimal as opt_mod
+
+    loose = {"ipopt.acceptable_tol": 1e-1, "ipopt.acceptable_iter": 1, "ipopt.acceptable_constr_viol_tol": 1e-2,
+             "ipopt.acceptable_compl_inf_tol": 1e-2, "ipopt.acceptable_obj_change_tol": 1e20}
+    monkeypatch.setattr(ocp_mod, "ATTEMPTS", {k: ({**v, **loose} if k.startswith("quasi-newton") else v)
+                                             for k, v in ocp_mod.ATTEMPTS.items()})
+    fresh = ocp_mod.TrayOCP(15, 2, "ipopt")
+    monkeypatch.setattr(opt_mod, "get_ocp", lambda *args, **kwargs: fresh)
+    res = plan(paper_task(), "optimal")
+    assert res.status is Status.OPTIMAL, res.message
+    first, polish = res.info["rounds"][:2]
+    assert first["attempt"] == "quasi-newton" and first["status"] == "Solved_To_Acceptable_Level"
+    assert not first["success"]
+    assert polish["attempt"] == opt_mod.STALL_POLISH and polish["hessian"] == "exact"
+    assert polish["status"] == "Solve_Succeeded" and polish["success"]
+    monkeypatch.undo()
+    assert res.duration == pytest.approx(plan(paper_task(), "optimal").duration, rel=1e-6)
+
+
 @pytest.mark.slow
 def test_a_hard_start_found_by_the_property_suite_converges():
     """Found by the property suite (rounded here): a 1 m line 83 deg downwards, r = 1 mm,

@@ -86,6 +86,20 @@ WARM_START_OPTIONS = {
 }
 #: IPOPT options of the last try of a failed start (see :attr:`TrayOCP.robust_solver`)
 ROBUST_OPTIONS = {"ipopt.mu_strategy": "monotone", "ipopt.mu_init": 0.1}
+#: IPOPT's "acceptable" termination, set for the quasi-Newton tries to detect their stall near
+#: an optimum: feasible (1e-6), complementary (1e-6), the scaled KKT error below 1e-3 and the
+#: objective changing by less than 1e-7 relative for 10 iterations in a row. Limited-memory BFGS
+#: can crawl along a flat valley there (the paper's experiment at N = 20: from iteration 35 to
+#: the cap of 300 the objective fell by 2e-7 relative, the dual infeasibility stayed 1.8e-4).
+#: Such an acceptable point is polished by the exact-Hessian warm start
+#: (:data:`toptray.planners.optimal.STALL_POLISH`), never returned as it is.
+STALL_ACCEPTABLE = {
+    "ipopt.acceptable_tol": 1e-3,
+    "ipopt.acceptable_constr_viol_tol": 1e-6,
+    "ipopt.acceptable_compl_inf_tol": 1e-6,
+    "ipopt.acceptable_obj_change_tol": 1e-7,
+    "ipopt.acceptable_iter": 10,
+}
 #: iteration cap of each quasi-Newton try of a start: most converging quasi-Newton solves took
 #: under 300 iterations on a grid of 48 tasks (see :meth:`TrayOCP.attempt_solver`)
 QUASI_NEWTON_MAX_ITER = 300
@@ -93,6 +107,7 @@ _LBFGS = {
     "ipopt.hessian_approximation": "limited-memory",
     "ipopt.limited_memory_aug_solver": "extended",
     "ipopt.max_iter": QUASI_NEWTON_MAX_ITER,
+    **STALL_ACCEPTABLE,
 }
 #: the tries of one start, in order, and the IPOPT options each changes (see
 #: :meth:`TrayOCP.attempt_solver`); a try is made only when the ones before it failed

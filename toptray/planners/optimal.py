@@ -13,6 +13,10 @@ Procedure:
    with the monotone barrier update (:meth:`toptray.ocp.TrayOCP.attempt_solver` has the
    measurements behind the order). Every IPOPT round carries ``"attempt"`` and ``"hessian"``
    (``"limited-memory"`` or ``"exact"``; the monotone one also ``"barrier": "monotone"``).
+   A limited-memory BFGS try can stall near an optimum, crawling along a flat valley; IPOPT's
+   acceptable termination is set to detect that (:data:`toptray.ocp.STALL_ACCEPTABLE`), the
+   try is reported as not converged and the point is finished by the exact-Hessian primal-dual
+   warm start (attempt :data:`STALL_POLISH`); should that fail, the next try follows.
 3. **Check at 1 kHz and tighten.** The contact conditions and the angular and speed limits are
    imposed at the nodes and at interior points of every interval only. The trajectory rebuilt
    from the solution (exact integration of the jerks) is sampled at 1 kHz and judged by
@@ -95,6 +99,14 @@ TIME_LIMIT = 60.0
 ITERATION_BUDGET = 4000
 #: name of the start that re-solves the tilted problem from the level-tray optimum
 POLISH_START = "level-tray optimum"
+#: the ``attempt`` of the exact-Hessian warm start that finishes a quasi-Newton try stopped at
+#: IPOPT's acceptable level (a stall, :data:`toptray.ocp.STALL_ACCEPTABLE`). Measured (NLP time
+#: of whole plans, against the same code without the stall test): 48 tasks (see
+#: :meth:`toptray.ocp.TrayOCP.attempt_solver`) 28.8 -> 24.7 s in all, median 0.29 -> 0.27 s;
+#: 40 seeded random tasks 39.3 -> 29.4 s, median 0.34 -> 0.28 s, all optimal, T* 0.06 % shorter
+#: on average (one task 2.2 %, the others within 0.001 %); the paper's experiment at N = 20
+#: 478 -> 154 iterations (3.2 -> 1.0 s)
+STALL_POLISH = "warm start from stall"
 
 
 class Budget:
@@ -214,18 +226,25 @@ def _solve_from(task, ocp, start_name, ref_traj, ref_info, tilt, roll, max_round
     for rnd in range(max_rounds + 1):
         params = ocp.params(task, margin, limits, h_ref, scale)
         lbx, ubx = ocp.bounds(task, limits, tilt=tilt, roll=roll, ramp_max=h_ref)
-        def solve(attempt, multipliers=(None, None)):
-            sol = ocp.solve(params, lbx, ubx, w0, *multipliers, attempt=attempt)
+        def solve(attempt, multipliers=(None, None), guess=None):
+            sol = ocp.solve(params, lbx, ubx, w0 if guess is None else guess, *multipliers, attempt=attempt)
             budget.spend(sol.iterations)
             extra = {}
+            warm = multipliers[0] is not None
+            quasi_newton = ocp.solver_name == "ipopt" and not warm and attempt.startswith("quasi-newton")
             if ocp.solver_name == "ipopt":
-                warm = multipliers[0] is not None
-                extra["attempt"] = "warm start" if warm else attempt
-                extra["hessian"] = "limited-memory" if not warm and attempt.startswith("quasi-newton") else "exact"
+                extra["attempt"] = (STALL_POLISH if guess is not None else "warm start") if warm else attempt
+                extra["hessian"] = "limited-memory" if quasi_newton else "exact"
                 if attempt == "monotone" and not warm:
                     extra["barrier"] = "monotone"
-            rounds.append({"start": start_name, "tilt": tilt, "status": sol.return_status, "success": sol.success,
-                           "iterations": sol.iterations, "solve_time": sol.solve_time, "margin": margin, **extra})
+            stalled = quasi_newton and sol.return_status == "Solved_To_Acceptable_Level"
+            rounds.append({"start": start_name, "tilt": tilt, "status": sol.return_status,
+                           "success": sol.success and not stalled, "iterations": sol.iterations,
+                           "solve_time": sol.solve_time, "margin": margin, **extra})
+            if stalled and np.all(np.isfinite(sol.w)):
+                # a quasi-Newton stall near an optimum (toptray.ocp.STALL_ACCEPTABLE): the
+                # exact-Hessian primal-dual warm start from there, to the full tolerance
+                return solve(attempt, (sol.lam_x, sol.lam_g), guess=sol.w)
             return sol
 
         tries = list(ATTEMPTS)
