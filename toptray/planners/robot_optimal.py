@@ -307,8 +307,9 @@ def plan_robot(task: Task, *, robot="panda", start_q=None, tray_offset: float = 
     if robot != "panda":
         raise InvalidInput(f"unknown robot {robot!r} (choose from panda)")
     if solver != "ipopt":
-        # the robot NLP's final-pose constraints follow the last stage, which fatrop's structure
-        # detection has not been shown to accept; refused rather than untested
+        # refused rather than left to hang: RobotOCP builds the stage-wise fatrop form (final-pose
+        # rows after the last stage), but on the paper's experiment fatrop's first solve from the
+        # IPOPT guess had printed no iteration after 10 minutes (CasADi 3.7, fatrop print level 1)
         raise InvalidInput(f"robot plans are solved with ipopt only, got solver {solver!r}")
     if not (np.isfinite(tray_offset) and 0.0 <= tray_offset <= 0.5):
         raise InvalidInput(f"tray offset must be in [0, 0.5] m, got {tray_offset!r}")
