@@ -43,7 +43,7 @@ def main(argv=None) -> int:
     print("\n2. mesh convergence (IPOPT, warm)")
     Ns = (6, 10, 15) if args.quick else (6, 10, 15, 20, 30, 40)
     for N in Ns:
-        res = plan(task, "optimal", N=N)
+        res = plan(task, "optimal", N=N, refine=False)
         print(f"   N = {N:3d}: T* = {res.duration:.5f} s  ({res.info['iterations']} iterations, max |CoP|/r {res.check.metrics['max_cop_ratio']:.6f})")
 
     print("\n3. the paper's comparisons (0.5 m at +22.5 deg, h = 0.2 m)")

@@ -73,6 +73,28 @@ def test_optimal_options(capsys):
         assert code == 2 and needle in err and len(err.strip().splitlines()) == 1
 
 
+def test_a_mesh_given_is_never_refined(monkeypatch, capsys):
+    """--mesh pins the mesh: the planner gets refine=False (the default plan may refine, see
+    tests/test_optimal.py); a robot plan has no such option and still runs on its own mesh."""
+    import toptray.api as api
+
+    seen = {}
+
+    def fake_plan(task, method, **options):
+        seen.update(options)
+        raise api.InvalidInput("stop here")
+
+    monkeypatch.setattr(api, "plan", fake_plan)
+    run(["plan", "--mesh", "12"], capsys)
+    assert seen["N"] == 12 and seen["refine"] is False
+    seen.clear()
+    run(["plan"], capsys)
+    assert "refine" not in seen and "N" not in seen
+    seen.clear()
+    run(["plan", "--robot", "panda", "--mesh", "6"], capsys)
+    assert seen["N"] == 6 and "refine" not in seen
+
+
 def test_default_is_the_paper_experiment_with_summary(capsys, tmp_path):
     code, out, err = run(["plan", "--plot", str(tmp_path / "p.png")], capsys)
     assert code == 0, err

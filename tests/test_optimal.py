@@ -6,6 +6,7 @@ import pytest
 
 from conftest import LINES, level_limits_closed_form, line_task, ruckig_duration
 from toptray import Status, check_csv, paper_task, plan
+from toptray.ocp import get_ocp
 
 ruckig = pytest.importorskip("ruckig")
 
@@ -239,6 +240,37 @@ def test_a_stalled_quasi_newton_try_is_finished_by_the_exact_hessian(monkeypatch
     assert polish["status"] == "Solve_Succeeded" and polish["success"]
     monkeypatch.undo()
     assert res.duration == pytest.approx(plan(paper_task(), "optimal").duration, rel=1e-6)
+
+
+def _squat_low_friction_task():
+    """Found by the property suite (rounded): a squat (h = 20 mm), low-friction cylinder on a
+    1 m line 23 deg downwards, where tilting shortens the S-curve by about a third."""
+    from toptray import Cylinder, Limits, Task
+
+    return Task(np.array([-0.912117, -0.114189, -0.393706]), Cylinder(0.004431, 0.02043, friction=0.0635),
+                Limits(3.3, 1.75, 6.5e3, 13, 7.88, 8.33e3))
+
+
+def test_a_mesh_too_coarse_for_the_analytic_plan_is_refined():
+    """On this task every start converges at N = 15 to an optimum slower than the `paper` plan
+    (a tilting motion the 15-interval phases cannot follow): with the mesh pinned the plan says
+    so (FAILED, never an analytic plan passed off as optimal); by default the plan is made again
+    on N = 30, where the optimum beats the `paper` plan, and the result says which mesh it is on."""
+    task = _squat_low_friction_task()
+    bar = min(plan(task, "paper").duration, plan(task, "scurve").duration)
+    pinned = plan(task, "optimal", refine=False)
+    assert pinned.status is Status.FAILED and "slower than the analytic plan" in pinned.message
+    assert pinned.duration > bar
+    res = plan(task, "optimal")
+    assert res.status is Status.OPTIMAL, res.message
+    assert res.duration < bar and res.check.passed
+    assert res.info["mesh_refined"]["from_N"] == 15 and res.info["mesh_refined"]["to_N"] == 30
+    assert res.info["mesh_refined"]["from_duration"] == pytest.approx(pinned.duration, rel=1e-12)
+    assert res.info["mesh_intervals"] == get_ocp(30).K
+    # every solve of both meshes is listed, each with its mesh; the iterations add up
+    assert {r["N"] for r in res.info["rounds"]} == {15, 30}
+    assert res.info["iterations"] == sum(r["iterations"] for r in res.info["rounds"])
+    assert res.info["rounds"][-1]["N"] == 30 and res.info["rounds"][-1]["success"]
 
 
 @pytest.mark.slow

@@ -128,7 +128,8 @@ def build_parser() -> argparse.ArgumentParser:
     g.add_argument("--warm-start", choices=["paper", "scurve", "cold"], default="paper", dest="warm_start",
                    help="initial guess (default paper; cold: a straight-line guess, for comparison)")
     g.add_argument("--mesh", type=int, default=None, metavar="N",
-                   help="intervals per acceleration / deceleration phase (default 15; 6 with --robot)")
+                   help="intervals per acceleration / deceleration phase (default 15, refined to 30 if its optimum is "
+                        "slower than an analytic plan; 6 with --robot); a mesh given is never refined")
     g.add_argument("--time-limit", type=float, default=None, metavar="S", dest="time_limit",
                    help="wall-clock budget of the tray-level plan [s]: no new solve starts after it (default 60)")
     g = pp.add_argument_group("robot (with --method optimal)")
@@ -281,6 +282,8 @@ def _cmd_plan(args) -> int:
             if args.mesh < 2:
                 raise InvalidInput(f"--mesh must be an integer >= 2, got {args.mesh}")
             options["N"] = args.mesh
+            if args.robot is None:
+                options["refine"] = False  # the mesh the user asked for, not a finer one
         if args.time_limit is not None:
             if not (math.isfinite(args.time_limit) and args.time_limit > 0):
                 raise InvalidInput(f"--time-limit must be a positive number of seconds, got {args.time_limit}")

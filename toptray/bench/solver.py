@@ -83,7 +83,7 @@ def run_solver(out: str, quick: bool) -> str:
             res, t_nlp, t_plan = timed_plans(task, repeats, robot="panda")
         else:
             get_ocp(case["N"], 2, case["solver"])  # build outside the timing
-            opts = {"N": case["N"], "solver": case["solver"], "warm_start": case["start"]}
+            opts = {"N": case["N"], "solver": case["solver"], "warm_start": case["start"], "refine": False}
             res, t_nlp, t_plan = timed_plans(task, repeats, **opts)
         if case["level"] == "tray" and case["solver"] == "ipopt" and case["start"] == "cold":
             cold[(fmt(case["N"]), run_id)] = t_nlp

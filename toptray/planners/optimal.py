@@ -29,8 +29,11 @@ Procedure:
    requested start be slower than the faster of the ``paper`` and ``scurve`` plans (by more than
    ``NEVER_SLOWER_TOL``), it is solved again from the S-curve with tilting allowed, then without
    tilting (whose optimum is the exact S-curve), and the fastest converged solution is returned
-   (``info["rounds"]`` lists every start). If none clears the bar, the result says so with a
-   ``FAILED`` status; an analytic plan is never substituted.
+   (``info["rounds"]`` lists every start). If none clears the bar, the whole plan is made
+   once more on a mesh twice as fine (``refine``; a coarse mesh can be what keeps the optimum
+   from following the analytic plan's tilting, see :data:`REFINED_N_MAX`), and if that does not
+   clear it either, the result says so with a ``FAILED`` status; an analytic plan is never
+   substituted.
 5. **Only optima of the problem posed are called optimal.** The level-tray optimum is a KKT
    point of the restricted problem (tilt fixed to zero), not of the tilted one: it is re-solved
    in the tilted problem (start ``"level-tray optimum"``). If that does not converge either, the
@@ -97,6 +100,11 @@ TIME_LIMIT = 60.0
 #: experiment takes 73; the slowest healthy plans of the property suite about 2000 (a start at
 #: the 1000-iteration cap and its second try, then a converging start).
 ITERATION_BUDGET = 4000
+#: the finest mesh :func:`plan_optimal` refines to (intervals per phase): the 2N refinement is
+#: made only up to it. Found by the property suite: a squat (h = 20 mm), low-friction (0.06)
+#: cylinder on a 1 m line downwards, where tilting shortens the S-curve by 32 %: at N = 15 every
+#: start converged 0.12 % above the `paper` plan, at N = 30 0.24 % below it
+REFINED_N_MAX = 60
 #: name of the start that re-solves the tilted problem from the level-tray optimum
 POLISH_START = "level-tray optimum"
 #: the ``attempt`` of the exact-Hessian warm start that finishes a quasi-Newton try stopped at
@@ -290,7 +298,50 @@ def plan_optimal(
     max_rounds: int = MAX_ROUNDS,
     time_limit: float = TIME_LIMIT,
     iteration_budget: int = ITERATION_BUDGET,
+    refine: bool = True,
 ):
+    """The time-optimal plan on the mesh of N intervals per phase (see the module docstring).
+
+    ``refine``: should the plan on this mesh be slower than the fastest analytic plan (from
+    every start), plan once more on a mesh twice as fine (:data:`REFINED_N_MAX` at most) with
+    what is left of the time and iteration budget, and return that plan if it is not slower;
+    ``info["mesh_refined"]`` then names both meshes and the first mesh's duration, and
+    ``info["rounds"]`` lists the solves of both (each round with its ``N``). Returns
+    (trajectory, info)."""
+    t0 = time.monotonic()
+    traj, info, slower = _plan_on_mesh(task, N, interior, solver, warm_start, tilt, roll, max_rounds, time_limit,
+                                       iteration_budget)
+    for r in info["rounds"]:
+        r["N"] = N
+    time_left, iterations_left = time_limit - (time.monotonic() - t0), iteration_budget - info["iterations"]
+    if not (refine and slower and 2 * N <= REFINED_N_MAX and time_left > 0 and iterations_left > 0):
+        return traj, info
+    try:
+        fine_traj, fine, fine_slower = _plan_on_mesh(task, 2 * N, interior, solver, warm_start, tilt, roll, max_rounds,
+                                                     time_left, iterations_left)
+    except Infeasible:
+        fine_traj, fine, fine_slower = None, None, True
+    if fine is not None:
+        for r in fine["rounds"]:
+            r["N"] = 2 * N
+    if fine_slower or not fine["optimal"]:
+        if fine is not None:
+            info["rounds"] += fine["rounds"]
+            info["iterations"] += fine["iterations"]
+        info["note"] = info.get("note", "") + f"; on a mesh twice as fine (N = {2 * N}) " + (
+            "no solve converged" if fine is None or not fine["optimal"] else
+            f"the optimum ({fine_traj.duration:.6f} s) was not faster either")
+        return traj, info
+    fine["rounds"] = info["rounds"] + fine["rounds"]
+    fine["iterations"] += info["iterations"]
+    fine["mesh_refined"] = {"from_N": N, "to_N": 2 * N, "from_duration": traj.duration,
+                            "reason": f"the optimum on N = {N} ({traj.duration:.6f} s) was slower than the analytic plan"}
+    return fine_traj, fine
+
+
+def _plan_on_mesh(task: Task, N: int, interior: int, solver: str, warm_start: str, tilt: bool, roll: bool,
+                  max_rounds: int, time_limit: float, iteration_budget: int):
+    """:func:`plan_optimal` on one mesh: (trajectory, info, slower than the analytic bar)."""
     if solver not in ("ipopt", "fatrop"):
         raise InvalidInput(f"solver must be ipopt or fatrop, got {solver!r}")
     if warm_start not in ("paper", "scurve", "cold"):
@@ -307,7 +358,7 @@ def plan_optimal(
     ocp = get_ocp(N, interior, solver)
     scurve_plan = plan_scurve(task)
     if task.horizontal_direction is None:
-        return _vertical_line(task, scurve_plan, ocp, solver)
+        return (*_vertical_line(task, scurve_plan, ocp, solver), False)
     ref_name, ref_traj, ref_info = ("scurve",) + scurve_plan if (warm_start == "scurve" or not tilt) else _reference_plan(task)
     # the fastest analytic plan is the bar a converged optimum must clear
     bar = min(ref_traj.duration, scurve_plan[0].duration)
@@ -400,4 +451,4 @@ def plan_optimal(
         )
     elif budget.spent:
         info["note_time"] = f"the {limit} ran out"
-    return traj, info
+    return traj, info, slower

@@ -227,7 +227,7 @@ def _reference_for_robot(rob, task, q0, tray_traj, N, n_cruise, interior, solver
                       jerk=lim.jerk / sj, angular_jerk=lim.angular_jerk / sj)
         try:
             tray_traj, _ = plan_optimal(task.replace(limits=lim), N=N, interior=interior, solver=solver,
-                                        warm_start=warm_start, tilt=tilt)
+                                        warm_start=warm_start, tilt=tilt, refine=False)
         except Infeasible:
             break
     return best
@@ -331,7 +331,9 @@ def plan_robot(task: Task, *, robot="panda", start_q=None, tray_offset: float = 
     starts = [warm_start] + ([s for s in ("paper", "scurve") if s != warm_start] if warm_start != "cold" else [])
     rounds = []
     for start in starts:
-        tray_traj, tray_info = plan_optimal(task, N=N, interior=interior, solver=solver, warm_start=start, tilt=tilt)
+        # on the robot's mesh (its layout follows the tray-level plan's intervals): not refined
+        tray_traj, tray_info = plan_optimal(task, N=N, interior=interior, solver=solver, warm_start=start, tilt=tilt,
+                                            refine=False)
         guess = _reference_for_robot(rob, task, q0, tray_traj, N, n_cruise, interior, solver, start, tilt)
         durations, layout_ok, (Q, DQ, DDQ, jerk), guess_limits = guess
         X0 = np.column_stack([Q, DQ, DDQ, np.append(durations, durations[-1])])
