@@ -103,7 +103,7 @@ ITERATION_BUDGET = 4000
 #: the finest mesh :func:`plan_optimal` refines to (intervals per phase): the 2N refinement is
 #: made only up to it. Found by the property suite: a squat (h = 20 mm), low-friction (0.06)
 #: cylinder on a 1 m line downwards, where tilting shortens the S-curve by 32 %: at N = 15 every
-#: start converged 0.12 % above the `paper` plan, at N = 30 0.24 % below it
+#: start converged 0.12 % above the `paper` plan, at N = 30 0.23 % below it
 REFINED_N_MAX = 60
 #: name of the start that re-solves the tilted problem from the level-tray optimum
 POLISH_START = "level-tray optimum"
