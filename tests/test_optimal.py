@@ -273,6 +273,21 @@ def test_a_mesh_too_coarse_for_the_analytic_plan_is_refined():
     assert res.info["rounds"][-1]["N"] == 30 and res.info["rounds"][-1]["success"]
 
 
+def test_a_refinement_that_does_not_help_keeps_the_failure_and_says_so(monkeypatch):
+    """With the bar made unreachable (every optimum counts as slower), the plan is refined once,
+    the refined plan is not returned, and the FAILED result lists both meshes' solves and says
+    what the finer mesh gave."""
+    import toptray.planners.optimal as opt_mod
+
+    monkeypatch.setattr(opt_mod, "NEVER_SLOWER_TOL", -0.5)
+    res = plan(paper_task(), "optimal")
+    assert res.status is Status.FAILED
+    assert "on a mesh twice as fine (N = 30) the plan" in res.message and "not faster" in res.message
+    assert "mesh_refined" not in res.info and res.info["mesh_intervals"] == get_ocp(15).K
+    assert {r["N"] for r in res.info["rounds"]} == {15, 30}
+    assert res.info["iterations"] == sum(r["iterations"] for r in res.info["rounds"])
+
+
 @pytest.mark.slow
 def test_a_hard_start_found_by_the_property_suite_converges():
     """Found by the property suite (rounded here): a 1 m line 83 deg downwards, r = 1 mm,

@@ -324,13 +324,18 @@ def plan_optimal(
     if fine is not None:
         for r in fine["rounds"]:
             r["N"] = 2 * N
-    if fine_slower or not fine["optimal"]:
+    if fine is None or fine_slower or not fine["optimal"]:
         if fine is not None:
             info["rounds"] += fine["rounds"]
             info["iterations"] += fine["iterations"]
-        info["note"] = info.get("note", "") + f"; on a mesh twice as fine (N = {2 * N}) " + (
-            "no solve converged" if fine is None or not fine["optimal"] else
-            f"the optimum ({fine_traj.duration:.6f} s) was not faster either")
+        if fine is None:
+            outcome = "the solver failed without a usable iterate"
+        elif fine_slower:
+            outcome = f"the plan ({fine_traj.duration:.6f} s) was not faster than the analytic plan either"
+        else:
+            outcome = "no start converged"
+        key = "note" if "note" in info else "not_optimal"  # a slower plan carries one of them
+        info[key] += f"; on a mesh twice as fine (N = {2 * N}) {outcome}"
         return traj, info
     fine["rounds"] = info["rounds"] + fine["rounds"]
     fine["iterations"] += info["iterations"]
