@@ -378,6 +378,10 @@ class TrayOCP:
                 "ipopt.constr_viol_tol": 1e-9,
                 "ipopt.max_iter": MAX_ITER,
                 "ipopt.max_wall_time": SOLVE_WALL_TIME,
+                # no "acceptable" termination (IPOPT's default: a KKT error of 1e-6 for 15
+                # iterations): a solve converges to the tolerance above or fails; only the
+                # quasi-Newton tries use it, to detect a stall (STALL_ACCEPTABLE)
+                "ipopt.acceptable_iter": 0,
                 "ipopt.mu_strategy": "adaptive",
             }
         else:

@@ -301,7 +301,9 @@ class RobotOCP:
         if solver == "ipopt":
             opts = {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes", "ipopt.tol": 1e-8,
                     "ipopt.constr_viol_tol": 1e-9, "ipopt.max_iter": ROBOT_MAX_ITER, "ipopt.mu_strategy": "adaptive",
-                    "ipopt.adaptive_mu_globalization": "kkt-error"}
+                    "ipopt.adaptive_mu_globalization": "kkt-error",
+                    # converged to the tolerance or failed, never IPOPT's "acceptable" level
+                    "ipopt.acceptable_iter": 0}
             if derivatives != "auto":
                 d = stage_derivatives(step, stage_path, final, REG_ROBOT)
                 if derivatives == "compiled":
