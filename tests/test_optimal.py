@@ -242,6 +242,29 @@ def test_a_stalled_quasi_newton_try_is_finished_by_the_exact_hessian(monkeypatch
     assert res.duration == pytest.approx(plan(paper_task(), "optimal").duration, rel=1e-6)
 
 
+def test_a_solve_stopped_at_the_acceptable_level_is_not_converged():
+    """IPOPT's acceptable status is a success for CasADi, not for toptray: IPOPT also returns it
+    when a step computation fails at a point within its acceptable tolerances, so it says nothing
+    about the stated ones. Loose acceptable criteria make the exact-Hessian solve stop there
+    after one iteration; the raw solution is not converged, and the same solve without them is."""
+    from toptray.ocp import ACCEPTABLE_STATUS, TrayOCP, converged
+    from toptray.planners.optimal import _cold_guess
+
+    assert converged({"success": True, "return_status": "Solve_Succeeded"})
+    assert not converged({"success": True, "return_status": ACCEPTABLE_STATUS})
+    task = paper_task()
+    loose = (("ipopt.acceptable_iter", 1), ("ipopt.acceptable_tol", 1e3), ("ipopt.acceptable_constr_viol_tol", 1e3),
+             ("ipopt.acceptable_compl_inf_tol", 1e3), ("ipopt.acceptable_obj_change_tol", 1e20))
+    for options, status in ((loose, ACCEPTABLE_STATUS), ((), "Solve_Succeeded")):
+        ocp = TrayOCP(6, 2, "ipopt", options)
+        X0, U0 = _cold_guess(ocp, task)
+        params = ocp.params(task, task.margin, task.limits, h_ref=task.distance / task.limits.velocity / 6)
+        lbx, ubx = ocp.bounds(task, task.limits)
+        sol = ocp.solve(params, lbx, ubx, ocp.pack(X0, U0), attempt="newton")
+        assert sol.return_status == status
+        assert sol.success is (status == "Solve_Succeeded")
+
+
 def _squat_low_friction_task():
     """Found by the property suite (rounded): a squat (h = 20 mm), low-friction cylinder on a
     1 m line 23 deg downwards, where tilting shortens the S-curve by about a third."""

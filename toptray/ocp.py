@@ -277,6 +277,22 @@ def without_fixed_variable_warning():
             real.write("".join(kept))
 
 
+#: IPOPT's status for a point that meets only its "acceptable" tolerances. CasADi counts it as a
+#: success; toptray does not (:func:`converged`)
+ACCEPTABLE_STATUS = "Solved_To_Acceptable_Level"
+
+
+def converged(stats: dict) -> bool:
+    """Whether a solve converged to its stated tolerances: CasADi's ``success`` flag, except for
+    IPOPT's :data:`ACCEPTABLE_STATUS`. IPOPT returns that status not only through its acceptable
+    termination (``acceptable_iter``, off but for the quasi-Newton tries' stall test) but also
+    when the step computation or the restoration phase fails at a point within its acceptable
+    tolerances (KKT error 1e-6 by default): such a point is not an optimum to the stated
+    tolerance. Seen on the robot NLP: a first solve of the paper's experiment ended so after
+    190 iterations."""
+    return bool(stats.get("success", False)) and stats.get("return_status") != ACCEPTABLE_STATUS
+
+
 def scaled_solve(solver, w0, lbx, ubx, sc, params, lbg, ubg, lam=None, deadline=None):
     """Call ``solver`` on the scaled variables (physical = scaled * ``sc``) from the physical
     guess ``w0`` clipped to its bounds; ``lam`` = (lam_x, lam_g) of a previous solve, if any;
@@ -586,7 +602,7 @@ class TrayOCP:
             residuals[name] = float(max(0.0, -np.min(path[:, :, i])))
         status = stats.get("return_status", "unknown")
         return RawSolution(
-            X, U, bool(stats.get("success", False)), str(status), int(stats.get("iter_count", -1)), wall,
+            X, U, converged(stats), str(status), int(stats.get("iter_count", -1)), wall,
             f, w, lam_x, lam_g, residuals,
         )
 

@@ -58,7 +58,7 @@ import numpy as np
 from ..check import check_samples, excess_ratios
 from ..errors import Infeasible, InvalidInput
 from ..model import Task
-from ..ocp import ATTEMPTS, NX, MotionScales, get_ocp
+from ..ocp import ACCEPTABLE_STATUS, ATTEMPTS, NX, MotionScales, get_ocp
 from ..piecewise import JerkSegments
 from .paper import plan_paper
 from .scurve_planner import level_tray_limits, plan_scurve, trajectory_for
@@ -245,9 +245,10 @@ def _solve_from(task, ocp, start_name, ref_traj, ref_info, tilt, roll, max_round
                 extra["hessian"] = "limited-memory" if quasi_newton else "exact"
                 if attempt == "monotone" and not warm:
                     extra["barrier"] = "monotone"
-            stalled = quasi_newton and sol.return_status == "Solved_To_Acceptable_Level"
+            # (an acceptable point is never a success, toptray.ocp.converged)
+            stalled = quasi_newton and sol.return_status == ACCEPTABLE_STATUS
             rounds.append({"start": start_name, "tilt": tilt, "status": sol.return_status,
-                           "success": sol.success and not stalled, "iterations": sol.iterations,
+                           "success": sol.success, "iterations": sol.iterations,
                            "solve_time": sol.solve_time, "margin": margin, **extra})
             if stalled and np.all(np.isfinite(sol.w)):
                 # a quasi-Newton stall near an optimum (toptray.ocp.STALL_ACCEPTABLE): the

@@ -54,7 +54,7 @@ import casadi as ca
 import numpy as np
 
 from ..model import Cylinder
-from ..ocp import ROBUST_OPTIONS, WARM_START_OPTIONS, scaled_solve, solver_variant
+from ..ocp import ROBUST_OPTIONS, WARM_START_OPTIONS, converged, scaled_solve, solver_variant
 from ..physics import contact_state
 from .casadi_dynamics import robot_functions
 from .compiled import compiled
@@ -423,7 +423,7 @@ class RobotOCP:
         solver = self.warm_solver if warm else self.attempt_solver(attempt)
         w, gval, lam_x, lam_g, _, stats, wall = scaled_solve(solver, w0, lbx, ubx, sc, params, lbg, ubg, lam if warm else None)
         return {
-            "X": w[self._xi], "U": w[self._ui], "w": w, "success": bool(stats.get("success", False)),
+            "X": w[self._xi], "U": w[self._ui], "w": w, "success": converged(stats),
             "status": str(stats.get("return_status", "unknown")), "iterations": int(stats.get("iter_count", -1)),
             "solve_time": wall, "lam": (lam_x, lam_g),
             "dynamics_residual": float(np.max(np.abs(gval[self._gap_rows]))),
