@@ -107,6 +107,28 @@ def test_robot_plan_replayed_through_the_joints_gives_the_cartesian_verdict(tmp_
         assert code == 3 and json.loads(out)["verdict"] == "tipped"
 
 
+def test_the_line_is_an_equality_at_every_node_but_the_start_and_the_ends_of_the_rest_ramps():
+    """The robot NLP holds R on the line by equalities at the nodes, except at the fixed start
+    (constant rows) and at the ends of the jerk ramps from and to rest, where they nearly repeat
+    the fixed start and the final rows (toptray.robot.ocp.free_line_nodes); the interior points
+    hold a band. The paper test above checks the line at 1 kHz."""
+    from toptray.robot.ocp import INNER_LINE_BAND, NINNER, NXS, free_line_nodes, get_robot_ocp
+
+    ocp = get_robot_ocp(0.05, 6, 2, 4, "ipopt")
+    lbg, ubg = ocp.constraint_bounds(np.zeros(3))
+    rows, node_rows = NXS + ocp.n_path, ocp.n_path - NINNER * ocp.interior
+    assert set(free_line_nodes(ocp.K)) == {1, ocp.K - 1}
+    for k in range(ocp.K):
+        line = slice(k * rows + NXS, k * rows + NXS + 2)
+        if k in (0, 1, ocp.K - 1):
+            assert np.all(lbg[line] == -np.inf) and np.all(ubg[line] == np.inf), k
+        else:
+            assert np.all(lbg[line] == 0.0) and np.all(ubg[line] == 0.0), k
+        for i in range(ocp.interior):
+            inner = k * rows + NXS + node_rows + i * NINNER
+            assert np.all(lbg[inner:inner + 2] == -INNER_LINE_BAND) and np.all(ubg[inner:inner + 2] == INNER_LINE_BAND)
+
+
 def test_consistent_joint_guess_is_an_exact_chain_ending_at_rest():
     """The warm start's joint states are the exact cubics of its jerks (integrated here by
     JerkSegments, not by the code under test) and end at rest at the last IK position; an IK
@@ -243,27 +265,30 @@ def test_cli_compile_without_a_compiler_exit_2(tmp_path, monkeypatch, capsys):
 @pytest.mark.slow
 def test_a_failed_robot_solve_is_followed_by_the_next_solver_in_order(monkeypatch):
     """The first try made to stop after one iteration (IPOPT's own cap): the first solve is
-    tried again with the next solver of ROBOT_ATTEMPTS, the failure is reported with the try
-    that follows it, the second converges and no further try is made (no tightening rounds:
-    max_rounds=0, so the 1 kHz check is not the point here)."""
+    tried again with the next solvers of ROBOT_ATTEMPTS in order, each failure is reported with
+    the try that follows it, and no further try is made once one converges (no tightening
+    rounds: max_rounds=0, so the 1 kHz check is not the point here)."""
     import toptray.planners.robot_optimal as rp
     import toptray.robot.ocp as robot_ocp
     from toptray.planners.robot_optimal import DEFAULT_ROBOT_N, N_CRUISE
     from toptray.robot.panda import load_panda
 
     first, second = list(robot_ocp.ROBOT_ATTEMPTS)[:2]
-    patched = {k: {**v, "ipopt.max_iter": 1} for k, v in robot_ocp.ROBOT_ATTEMPTS.items()}
-    patched[second]["ipopt.max_iter"] = 1000
+    patched = {k: {**v, "ipopt.max_iter": 1000} for k, v in robot_ocp.ROBOT_ATTEMPTS.items()}
     monkeypatch.setattr(robot_ocp, "ROBOT_ATTEMPTS", patched)
     task = paper_task()
     fresh = robot_ocp.RobotOCP(load_panda(task.body), DEFAULT_ROBOT_N, 2, N_CRUISE, options=(("ipopt.max_iter", 1),))
     monkeypatch.setattr(rp, "get_robot_ocp", lambda *args, **kwargs: fresh)
     res = plan(task, "optimal", robot="panda", max_rounds=0)
-    rounds = res.info["rounds"]
-    assert len(rounds) == 2
-    assert not rounds[0]["success"] and rounds[0]["iterations"] == 1
+    rounds, names = res.info["rounds"], list(robot_ocp.ROBOT_ATTEMPTS)
+    assert rounds[0]["iterations"] == 1
     assert rounds[0]["status"] == f"Maximum_Iterations_Exceeded ({first}; re-solved, {second})"
-    assert rounds[1]["success"] and rounds[1]["status"] == "Solve_Succeeded"
+    # every failed try names the one that follows it, in order, until one converges (on this
+    # NLP the filter try stops at IPOPT's acceptable level, which is not converged either)
+    assert 2 <= len(rounds) <= len(names) and all(r["start"] == "paper" for r in rounds)
+    for i, r in enumerate(rounds[:-1]):
+        assert not r["success"] and r["status"].endswith(f"({names[i]}; re-solved, {names[i + 1]})"), r["status"]
+    assert rounds[-1]["success"] and rounds[-1]["status"] == "Solve_Succeeded"
 
 
 @pytest.mark.slow

@@ -31,8 +31,9 @@ constraints: all of them at every node; the line, contact, speed, acceleration, 
 velocity and acceleration, joint position and velocity constraints also at ``interior`` points
 per interval (the jerks, torques and torque rates, whose derivatives dominate the cost of the
 Hessian, at the nodes only; between them the 1 kHz check judges and the planner tightens).
-The line is held by equalities at the nodes (dropped at the first node, where q_0 is fixed)
-and within :data:`INNER_LINE_BAND` at the interior points. Stage-wise variable order; the
+The line is held by equalities at the nodes (dropped at the first node, where q_0 is fixed,
+and at the ends of the jerk ramps from and to rest, :func:`free_line_nodes`) and within
+:data:`INNER_LINE_BAND` at the interior points. Stage-wise variable order; the
 stage functions are mapped over the stages on two threads.
 
 Derivatives. IPOPT gets the Hessian of the Lagrangian and the constraint Jacobian assembled
@@ -100,6 +101,24 @@ NRATES = 2 + NJ
 #: starts or ends at rest (q - q_k ~ j t^3 / 6 makes both points give e.J j = 0) and nearly so on
 #: short intervals, which makes the KKT system singular. 10 um, a tenth of the check's bound.
 INNER_LINE_BAND = 1e-5
+
+
+def free_line_nodes(K: int) -> tuple[int, int]:
+    """The nodes without line equalities: 1 and K - 1, the ends of the jerk ramps that leave
+    and reach rest. Such a ramp is short (on the paper's experiment 1.4 % of the other
+    intervals), so with q_0 fixed the line rows of node 1 nearly repeat what the fixed start
+    already implies (q_1 - q_0 = j h^3 / 6), and those of node K - 1 the final rows at node K:
+    the optimum's multipliers of these rows were 1.6e6 and 1e5 on the paper's experiment (87 at
+    most once they are dropped). The line still holds there: the interior points of the
+    intervals on either side keep R within INNER_LINE_BAND, and the 1 kHz check judges.
+    Measured on the robot map's 16 reachable lines (from the ready configuration, r = 8 mm):
+    all 16 verified optimal either way; T* shorter on 15 of them (by up to 1.7 %, 0.6 % on
+    average; one line 0.02 % longer), 198 -> 164 s of planning in all (the two maps run side by
+    side); the largest 1 kHz line deviation of three of them unchanged (1.1-1.7e-5 m); the
+    paper's experiment 129 -> 108 iterations."""
+    return (1, K - 1)
+
+
 #: jerk regularization: larger than the tray-level problem's, since the arm's self-motion and the
 #: tray's rotation about its normal are flat directions of the time
 REG_ROBOT = 1e-7
@@ -395,8 +414,11 @@ class RobotOCP:
         lbg = np.concatenate([np.tile(stage_lo, self.K), end])
         ubg = np.concatenate([np.tile(stage_hi, self.K), end])
         # the first node is fixed (q_0 given): its line rows are constant and would make the
-        # constraint Jacobian rank deficient (equalities with zero rows)
-        lbg[NXS:NXS + 2], ubg[NXS:NXS + 2] = -inf, inf
+        # constraint Jacobian rank deficient (equalities with zero rows); for the nodes 1 and
+        # K - 1 see free_line_nodes
+        rows = NXS + self.n_path
+        for k in (0, *free_line_nodes(self.K)):
+            lbg[k * rows + NXS:k * rows + NXS + 2], ubg[k * rows + NXS:k * rows + NXS + 2] = -inf, inf
         return lbg, ubg
 
     def attempt_solver(self, attempt: str):
