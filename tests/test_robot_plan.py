@@ -265,29 +265,33 @@ def test_cli_compile_without_a_compiler_exit_2(tmp_path, monkeypatch, capsys):
 @pytest.mark.slow
 def test_a_failed_robot_solve_is_followed_by_the_next_solver_in_order(monkeypatch):
     """The first try made to stop after one iteration (IPOPT's own cap): the first solve is
-    tried again with the next solvers of ROBOT_ATTEMPTS in order, each failure is reported with
-    the try that follows it, and no further try is made once one converges (no tightening
-    rounds: max_rounds=0, so the 1 kHz check is not the point here)."""
+    tried again with the next solvers in order (ROBOT_ATTEMPTS without LAST_RESORT from the
+    `paper` start, then from the `scurve` start, then LAST_RESORT from each), each round names
+    its start and try, a failure followed by a try of the same start says which, and no further
+    try is made once one converges (no tightening rounds: max_rounds=0, so the 1 kHz check is
+    not the point here)."""
     import toptray.planners.robot_optimal as rp
     import toptray.robot.ocp as robot_ocp
-    from toptray.planners.robot_optimal import DEFAULT_ROBOT_N, N_CRUISE
+    from toptray.planners.robot_optimal import DEFAULT_ROBOT_N, LAST_RESORT, N_CRUISE
     from toptray.robot.panda import load_panda
 
-    first, second = list(robot_ocp.ROBOT_ATTEMPTS)[:2]
     patched = {k: {**v, "ipopt.max_iter": 1000} for k, v in robot_ocp.ROBOT_ATTEMPTS.items()}
     monkeypatch.setattr(robot_ocp, "ROBOT_ATTEMPTS", patched)
     task = paper_task()
+    # the first try (the NLP's own solver) stops after one iteration, the others get 1000
     fresh = robot_ocp.RobotOCP(load_panda(task.body), DEFAULT_ROBOT_N, 2, N_CRUISE, options=(("ipopt.max_iter", 1),))
     monkeypatch.setattr(rp, "get_robot_ocp", lambda *args, **kwargs: fresh)
     res = plan(task, "optimal", robot="panda", max_rounds=0)
-    rounds, names = res.info["rounds"], list(robot_ocp.ROBOT_ATTEMPTS)
-    assert rounds[0]["iterations"] == 1
-    assert rounds[0]["status"] == f"Maximum_Iterations_Exceeded ({first}; re-solved, {second})"
-    # every failed try names the one that follows it, in order, until one converges (on this
-    # NLP the filter try stops at IPOPT's acceptable level, which is not converged either)
-    assert 2 <= len(rounds) <= len(names) and all(r["start"] == "paper" for r in rounds)
-    for i, r in enumerate(rounds[:-1]):
-        assert not r["success"] and r["status"].endswith(f"({names[i]}; re-solved, {names[i + 1]})"), r["status"]
+    names = list(robot_ocp.ROBOT_ATTEMPTS)
+    first = [a for a in names if a not in LAST_RESORT]
+    order = [(s, a) for s in ("paper", "scurve") for a in first] + [(s, a) for a in LAST_RESORT for s in ("paper", "scurve")]
+    rounds = res.info["rounds"]
+    assert [(r["start"], r["attempt"]) for r in rounds] == order[:len(rounds)]
+    assert rounds[0]["iterations"] == 1 and rounds[0]["status"] == f"Maximum_Iterations_Exceeded ({names[0]}; re-solved, {names[1]})"
+    for r, nxt in zip(rounds[:-1], order[1:]):
+        assert not r["success"]
+        if nxt[0] == r["start"]:
+            assert r["status"].endswith(f"({r['attempt']}; re-solved, {nxt[1]})"), r["status"]
     assert rounds[-1]["success"] and rounds[-1]["status"] == "Solve_Succeeded"
 
 

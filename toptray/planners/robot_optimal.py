@@ -20,10 +20,13 @@ Procedure:
    (``torque_scale``) and the joint velocity limits (``velocity_scale``) are divided by their
    measured excess on the exact 1 kHz samples and the problem is re-solved with a primal-dual
    warm start. Every solve tries the solvers of :data:`toptray.robot.ocp.ROBOT_ATTEMPTS` in
-   turn until one converges.
+   turn until one converges (the first solve of a start leaves :data:`LAST_RESORT` for step 5).
 5. **Second start.** If no try of the first solve converged, steps 3-4 are repeated from the
    tray-level plan of the other analytic warm start (``scurve`` after ``paper`` and vice versa);
-   every round of ``info["rounds"]`` names its ``start``.
+   the tries of :data:`LAST_RESORT` (the monotone barrier update) are made only after the
+   others have failed from both starts. Every round of ``info["rounds"]`` names its ``start``
+   and its ``attempt`` (a try of ROBOT_ATTEMPTS, or ``"warm start"`` for the primal-dual warm
+   start of a tightening round).
 """
 
 from __future__ import annotations
@@ -233,9 +236,33 @@ def _reference_for_robot(rob, task, q0, tray_traj, N, n_cruise, interior, solver
     return best
 
 
-def _solve_rounds(ocp, rob, task, q0, w0, h_ref, ramp_max, max_rounds):
+#: the tries of ROBOT_ATTEMPTS made from a start only after the others have failed from every
+#: start (:func:`plan_robot`): on 10 wide or short objects (r = 8-15 mm, h = 0.15-0.3 m, 7 lines)
+#: the monotone barrier update converged from a start only where the filter try from it did as
+#: well, and stopped at the 600-iteration cap (25-37 s) from 12 of 20 starts
+LAST_RESORT = ("monotone",)
+
+
+def _start_guess(ocp, rob, task, q0, N, n_cruise, interior, solver, start, tilt) -> dict:
+    """The robot NLP's guess from one start: the tray-level optimum from the analytic plan
+    ``start`` on the robot's mesh (not refined), made robot-aware by
+    :func:`_reference_for_robot`, as a stage-wise vector with its time unit and ramp bound."""
+    tray_traj, tray_info = plan_optimal(task, N=N, interior=interior, solver=solver, warm_start=start, tilt=tilt,
+                                        refine=False)
+    guess = _reference_for_robot(rob, task, q0, tray_traj, N, n_cruise, interior, solver, start, tilt)
+    durations, layout_ok, (Q, DQ, DDQ, jerk), guess_limits = guess
+    X0 = np.column_stack([Q, DQ, DDQ, np.append(durations, durations[-1])])
+    U0 = np.column_stack([jerk, np.append(np.diff(durations), 0.0)])
+    h_ref = float(np.max(durations[1:-1])) if durations.size > 2 else tray_traj.duration
+    return {"w0": ocp.pack(X0, U0), "h_ref": h_ref, "ramp_max": h_ref if layout_ok else np.inf, "tray_traj": tray_traj,
+            "tray_info": tray_info, "guess_limits": guess_limits}
+
+
+def _solve_rounds(ocp, rob, task, q0, w0, h_ref, ramp_max, max_rounds, first_tries=tuple(ROBOT_ATTEMPTS)):
     """The robot NLP from the guess ``w0``, checked at 1 kHz and tightened (at most
-    ``max_rounds`` times); every solve tries ROBOT_ATTEMPTS in turn until one converges.
+    ``max_rounds`` times); the first solve tries ``first_tries`` (of ROBOT_ATTEMPTS) in turn
+    until one converges, every tightening round the primal-dual warm start and then all of
+    ROBOT_ATTEMPTS.
     Returns the last trajectory and solution, the rounds, whether the first solve converged
     and the tightened margin, torque and velocity scales and position margin."""
     end = task.start + task.delta
@@ -245,7 +272,7 @@ def _solve_rounds(ocp, rob, task, q0, w0, h_ref, ramp_max, max_rounds):
     for rnd in range(max_rounds + 1):
         params = ocp.params(task, task.start, margin, limits, torque_scale, h_ref)
         lbx, ubx = ocp.bounds(q0, ramp_max, velocity_scale, pos_margin)
-        tries = list(ROBOT_ATTEMPTS)
+        tries = list(first_tries) if rnd == 0 else list(ROBOT_ATTEMPTS)
         if lam is not None:
             # a tightening round: the primal-dual warm start first; it can fail where the primal
             # tries (from the same point) do not
@@ -258,10 +285,10 @@ def _solve_rounds(ocp, rob, task, q0, w0, h_ref, ramp_max, max_rounds):
             # IPOPT's barrier update can stall on this non-convex problem: the next try (ROBOT_ATTEMPTS)
             rounds.append({"status": sol["status"] + f" ({attempt}; re-solved, {tries[i + 1]})", "success": False,
                            "iterations": sol["iterations"], "solve_time": sol["solve_time"], "margin": margin,
-                           "torque_scale": torque_scale, "velocity_scale": velocity_scale})
+                           "torque_scale": torque_scale, "velocity_scale": velocity_scale, "attempt": attempt})
         rounds.append({"status": sol["status"], "success": sol["success"], "iterations": sol["iterations"],
                        "solve_time": sol["solve_time"], "margin": margin, "torque_scale": torque_scale,
-                       "velocity_scale": velocity_scale})
+                       "velocity_scale": velocity_scale, "attempt": attempt})
         first_converged = first_converged or (rnd == 0 and sol["success"])
         if not np.all(np.isfinite(sol["w"])):
             traj = None
@@ -328,25 +355,25 @@ def plan_robot(task: Task, *, robot="panda", start_q=None, tray_offset: float = 
     # a 12 mm x 0.15 m cylinder on the paper's line, all three tries from the `paper` start's
     # guess failed (1000, 175, 1000 iterations) while the `scurve` start's tray-level optimum,
     # equal to 1e-9 s, gave a guess from which the first try converged in 292 iterations.
+    # The tries of LAST_RESORT are made only once every start has failed the others.
     starts = [warm_start] + ([s for s in ("paper", "scurve") if s != warm_start] if warm_start != "cold" else [])
-    rounds = []
-    for start in starts:
-        # on the robot's mesh (its layout follows the tray-level plan's intervals): not refined
-        tray_traj, tray_info = plan_optimal(task, N=N, interior=interior, solver=solver, warm_start=start, tilt=tilt,
-                                            refine=False)
-        guess = _reference_for_robot(rob, task, q0, tray_traj, N, n_cruise, interior, solver, start, tilt)
-        durations, layout_ok, (Q, DQ, DDQ, jerk), guess_limits = guess
-        X0 = np.column_stack([Q, DQ, DDQ, np.append(durations, durations[-1])])
-        U0 = np.column_stack([jerk, np.append(np.diff(durations), 0.0)])
-        w0 = ocp.pack(X0, U0)
-        h_ref = float(np.max(durations[1:-1])) if durations.size > 2 else tray_traj.duration
-        ramp_max = h_ref if layout_ok else np.inf
-        out = _solve_rounds(ocp, rob, task, q0, w0, h_ref, ramp_max, max_rounds)
-        for r in out["rounds"]:
-            r["start"] = start
-        rounds += out["rounds"]
+    passes = [p for p in (tuple(a for a in ROBOT_ATTEMPTS if a not in LAST_RESORT),
+                          tuple(a for a in ROBOT_ATTEMPTS if a in LAST_RESORT)) if p]
+    rounds, guesses, out = [], {}, None
+    for tries in passes:
+        for start in starts:
+            if start not in guesses:
+                guesses[start] = _start_guess(ocp, rob, task, q0, N, n_cruise, interior, solver, start, tilt)
+            g = guesses[start]
+            out = _solve_rounds(ocp, rob, task, q0, g["w0"], g["h_ref"], g["ramp_max"], max_rounds, tries)
+            for r in out["rounds"]:
+                r["start"] = start
+            rounds += out["rounds"]
+            if out["first_converged"]:
+                break
         if out["first_converged"]:
             break
+    tray_traj, tray_info, guess_limits = (g[k] for k in ("tray_traj", "tray_info", "guess_limits"))
     traj, sol = out["traj"], out["sol"]
     margin, torque_scale, velocity_scale, pos_margin = (out[k] for k in ("margin", "torque_scale", "velocity_scale",
                                                                           "position_margin"))
