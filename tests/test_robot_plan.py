@@ -129,6 +129,57 @@ def test_the_line_is_an_equality_at_every_node_but_the_start_and_the_ends_of_the
             assert np.all(lbg[inner:inner + 2] == -INNER_LINE_BAND) and np.all(ubg[inner:inner + 2] == INNER_LINE_BAND)
 
 
+def test_exact_torque_rates_equal_differences_of_numeric_rnea():
+    """toptray.robot.trajectory.torque_rates (RNEA derivatives along the joint velocity,
+    acceleration and jerk) against central differences of numeric pinocchio.rnea along the
+    same smooth joint motion: a step of 1e-6 s has a truncation error of order 1e-12 s^2 times
+    the third derivative and a rounding error of 1e-16 |tau| / 1e-6 s, both far below 1e-6
+    relative."""
+    from math import factorial
+
+    import pinocchio as pin
+
+    from toptray.robot.panda import load_panda, ready_configuration
+    from toptray.robot.trajectory import torque_rates
+
+    rob = load_panda(paper_task().body)
+    rng = np.random.default_rng(3)
+    c = rng.uniform(-1.0, 1.0, (4, 7)) * np.array([[0.3], [0.8], [2.0], [5.0]])
+    q0 = ready_configuration(rob)
+
+    def state(t, k):  # k-th derivative of q0 + sum_i c_i t^(i+1) / (i+1)!
+        q = sum(c[i] * t ** (i + 1 - k) / factorial(i + 1 - k) for i in range(4) if i + 1 >= k)
+        return q + q0 if k == 0 else q
+
+    ts = np.linspace(0.0, 0.5, 7)
+
+    class Samples:
+        t = ts
+        q, dq, ddq, dddq = (np.array([state(t, k) for t in ts]) for k in range(4))
+
+    exact = torque_rates(rob, Samples)
+    data, dt = rob.model.createData(), 1e-6
+
+    def tau(t):
+        return pin.rnea(rob.model, data, state(t, 0), state(t, 1), state(t, 2))
+
+    fd = np.array([(tau(t + dt) - tau(t - dt)) / (2 * dt) for t in ts])
+    np.testing.assert_allclose(exact, fd, rtol=1e-6, atol=1e-6 * np.max(np.abs(fd)))
+
+
+@pytest.mark.slow
+def test_torque_rates_between_the_nodes_are_tightened():
+    """The NLP bounds the torque rates at the start of every interval, and they jump at the
+    nodes with the jerk: on this wide cylinder the first optimum exceeded joint 1's limit by 7 %
+    at the end of an interval and the plan failed the independent check. The planner tightens
+    the torque-rate bound by the exact rates' excess, and the plan passes."""
+    res = plan(Task(np.array([0.2, 0.0, -0.3]), Cylinder(0.015, 0.3)), "optimal", robot="panda")
+    assert res.status.value == "optimal" and res.check.passed, res.message
+    assert res.info["torque_rate_scale"] < 1.0
+    # the check's torque rates are differences of numeric torques (5 % tolerance, robot.check)
+    assert res.check.metrics["max_joint_torque_rate_ratio_all"] <= 1.0 + 5e-2
+
+
 def test_consistent_joint_guess_is_an_exact_chain_ending_at_rest():
     """The warm start's joint states are the exact cubics of its jerks (integrated here by
     JerkSegments, not by the code under test) and end at rest at the last IK position; an IK

@@ -16,9 +16,10 @@ Procedure:
    then fitted so that the guess is an exact constant-jerk chain from rest to rest near those
    node states (:func:`consistent_joint_guess`): the NLP starts with closed collocation gaps.
 4. **Solve** the robot NLP (:mod:`toptray.robot.ocp`), then **check at 1 kHz and tighten** as the
-   tray-level planner does: the contact margin, the Cartesian limits and the torque limits
-   (``torque_scale``) and the joint velocity limits (``velocity_scale``) are divided by their
-   measured excess on the exact 1 kHz samples and the problem is re-solved with a primal-dual
+   tray-level planner does: the contact margin, the Cartesian limits, the torque limits
+   (``torque_scale``), the torque-rate limits (``rate_scale``; exact rates,
+   :func:`toptray.robot.trajectory.torque_rates`) and the joint velocity limits
+   (``velocity_scale``) are divided by their measured excess on the exact 1 kHz samples and the problem is re-solved with a primal-dual
    warm start. Every solve tries the solvers of :data:`toptray.robot.ocp.ROBOT_ATTEMPTS` in
    turn until one converges (the first solve of a start leaves :data:`LAST_RESORT` for step 5).
 5. **Second start.** If no try of the first solve converged, steps 3-4 are repeated from the
@@ -42,7 +43,7 @@ from ..robot.compiled import CompileError
 from ..robot.ik import joint_limit_margin, solve_ik, solve_ik_pose, tray_pose
 from ..robot.ocp import NJ, ROBOT_ATTEMPTS, get_robot_ocp
 from ..robot.panda import DEFAULT_TRAY_OFFSET, load_panda, ready_configuration
-from ..robot.trajectory import JointTrajectory
+from ..robot.trajectory import JointTrajectory, torque_rates
 from .optimal import DEFAULT_INTERIOR, MAX_ROUNDS, TIGHTEN_TARGET, plan_optimal, tightened, tightened_margin
 
 #: the base centre may leave the line between the points where the OCP holds it on the line;
@@ -266,11 +267,11 @@ def _solve_rounds(ocp, rob, task, q0, w0, h_ref, ramp_max, max_rounds, first_tri
     Returns the last trajectory and solution, the rounds, whether the first solve converged
     and the tightened margin, torque and velocity scales and position margin."""
     end = task.start + task.delta
-    margin, limits, torque_scale, velocity_scale = task.margin, task.limits, 1.0, 1.0
+    margin, limits, torque_scale, rate_scale, velocity_scale = task.margin, task.limits, 1.0, 1.0, 1.0
     pos_margin = np.zeros(NJ)
     rounds, lam, traj, sol, first_converged = [], None, None, None, False
     for rnd in range(max_rounds + 1):
-        params = ocp.params(task, task.start, margin, limits, torque_scale, h_ref)
+        params = ocp.params(task, task.start, margin, limits, torque_scale, h_ref, rate_scale)
         lbx, ubx = ocp.bounds(q0, ramp_max, velocity_scale, pos_margin)
         tries = list(first_tries) if rnd == 0 else list(ROBOT_ATTEMPTS)
         if lam is not None:
@@ -285,10 +286,11 @@ def _solve_rounds(ocp, rob, task, q0, w0, h_ref, ramp_max, max_rounds, first_tri
             # IPOPT's barrier update can stall on this non-convex problem: the next try (ROBOT_ATTEMPTS)
             rounds.append({"status": sol["status"] + f" ({attempt}; re-solved, {tries[i + 1]})", "success": False,
                            "iterations": sol["iterations"], "solve_time": sol["solve_time"], "margin": margin,
-                           "torque_scale": torque_scale, "velocity_scale": velocity_scale, "attempt": attempt})
+                           "torque_scale": torque_scale, "rate_scale": rate_scale, "velocity_scale": velocity_scale,
+                           "attempt": attempt})
         rounds.append({"status": sol["status"], "success": sol["success"], "iterations": sol["iterations"],
                        "solve_time": sol["solve_time"], "margin": margin, "torque_scale": torque_scale,
-                       "velocity_scale": velocity_scale, "attempt": attempt})
+                       "rate_scale": rate_scale, "velocity_scale": velocity_scale, "attempt": attempt})
         first_converged = first_converged or (rnd == 0 and sol["success"])
         if not np.all(np.isfinite(sol["w"])):
             traj = None
@@ -303,6 +305,12 @@ def _solve_rounds(ocp, rob, task, q0, w0, h_ref, ramp_max, max_rounds, first_tri
             break
         rho_contact, rho = excess_ratios(report.metrics, task)
         rho_tau = float(np.max(np.abs(smp.tau) / rob.limits.torque))
+        # torque rates between the nodes: the NLP bounds them at the start of every interval
+        # only, and they jump at the nodes with the joint jerk (the inertia matrix times the
+        # jerk is a term of them), so the end of an interval is often the largest (a 15 mm x
+        # 0.3 m cylinder on (0.2, 0, -0.3) m: 1.07 of the limit, and its plan failed the check
+        # before this tightening)
+        rho_rate = float(np.max(np.abs(torque_rates(rob, smp)) / rob.limits.torque_rate))
         rho_dq = float(np.max(np.abs(smp.dq) / rob.limits.velocity))
         # joint positions between the constraint points: shrink the range by twice the overshoot
         over = np.maximum(np.max(rob.limits.position_min - smp.q, axis=0), np.max(smp.q - rob.limits.position_max, axis=0))
@@ -310,19 +318,22 @@ def _solve_rounds(ocp, rob, task, q0, w0, h_ref, ramp_max, max_rounds, first_tri
         pos_margin = pos_margin + 2.0 * np.maximum(over, 0.0)
         if rho_dq > 1 + TIGHTEN_TARGET:
             velocity_scale = tightened(velocity_scale, rho_dq)
-        done = not pos_out and rho_dq <= 1 + TIGHTEN_TARGET and rho_contact <= 1 + TIGHTEN_TARGET and rho_tau <= 1 + TIGHTEN_TARGET and all(r <= 1 + TIGHTEN_TARGET for r in rho.values())
+        done = not pos_out and rho_dq <= 1 + TIGHTEN_TARGET and rho_contact <= 1 + TIGHTEN_TARGET and rho_tau <= 1 + TIGHTEN_TARGET and rho_rate <= 1 + TIGHTEN_TARGET and all(r <= 1 + TIGHTEN_TARGET for r in rho.values())
         if done:
             break
         if rho_contact > 1 + TIGHTEN_TARGET:
             margin = tightened_margin(margin, rho_contact)
         if rho_tau > 1 + TIGHTEN_TARGET:
             torque_scale = tightened(torque_scale, rho_tau)
+        if rho_rate > 1 + TIGHTEN_TARGET:
+            rate_scale = tightened(rate_scale, rho_rate)
         changes = {k: tightened(getattr(limits, k), r) for k, r in rho.items() if r > 1 + TIGHTEN_TARGET}
         if changes:
             limits = replace(limits, **changes)
         w0, lam = sol["w"], sol["lam"]
     return {"traj": traj, "sol": sol, "rounds": rounds, "first_converged": first_converged, "margin": margin,
-            "torque_scale": torque_scale, "velocity_scale": velocity_scale, "position_margin": pos_margin}
+            "torque_scale": torque_scale, "rate_scale": rate_scale, "velocity_scale": velocity_scale,
+            "position_margin": pos_margin}
 
 
 def plan_robot(task: Task, *, robot="panda", start_q=None, tray_offset: float = DEFAULT_TRAY_OFFSET, N: int = DEFAULT_ROBOT_N,
@@ -375,8 +386,8 @@ def plan_robot(task: Task, *, robot="panda", start_q=None, tray_offset: float = 
             break
     tray_traj, tray_info, guess_limits = (g[k] for k in ("tray_traj", "tray_info", "guess_limits"))
     traj, sol = out["traj"], out["sol"]
-    margin, torque_scale, velocity_scale, pos_margin = (out[k] for k in ("margin", "torque_scale", "velocity_scale",
-                                                                          "position_margin"))
+    margin, torque_scale, rate_scale, velocity_scale, pos_margin = (
+        out[k] for k in ("margin", "torque_scale", "rate_scale", "velocity_scale", "position_margin"))
 
     info = {
         "robot": "panda",
@@ -399,6 +410,7 @@ def plan_robot(task: Task, *, robot="panda", start_q=None, tray_offset: float = 
         "tray_level_status": tray_info.get("return_status"),
         "planning_margin": margin,
         "torque_scale": torque_scale,
+        "torque_rate_scale": rate_scale,
         "velocity_scale": velocity_scale,
         "position_margin": pos_margin.tolist(),
         "dynamics_residual": sol["dynamics_residual"] if sol is not None else None,

@@ -87,7 +87,8 @@ ROBOT_ATTEMPTS = {
 NJ = 7
 NXS, NUS = 3 * NJ + 1, NJ + 1  # (q, dq, ddq, h), (jerk, dh)
 PARAMS = ("p0x", "p0y", "p0z", "e1x", "e1y", "e1z", "e2x", "e2y", "e2z", "radius", "height", "friction", "mass",
-          "margin", "min_normal", "v_max", "a_max", "j_max", "w_max", "alpha_max", "jr_max", "torque_scale", "h_ref")
+          "margin", "min_normal", "v_max", "a_max", "j_max", "w_max", "alpha_max", "jr_max", "torque_scale", "rate_scale",
+          "h_ref")
 NP = len(PARAMS)
 #: rows of an interior point: line, contact, speed, acceleration, angular velocity and
 #: acceleration, joint position and velocity; a node adds the torques (NPOINT) and the rates
@@ -259,7 +260,7 @@ class RobotOCP:
         node = ca.Function("node", [q, dq, ddq, jerk, P], [ca.vertcat(
             common, tau / (lim.torque * prm["torque_scale"]),
             1 - ca.sumsqr(jerk_lin) / prm["j_max"] ** 2, 1 - ca.sumsqr(jerk_ang) / prm["jr_max"] ** 2,
-            dtau / (lim.torque_rate * prm["torque_scale"]),
+            dtau / (lim.torque_rate * prm["rate_scale"]),
         )])
 
         xs, us = ca.SX.sym("x", NXS), ca.SX.sym("u", NUS)
@@ -353,7 +354,11 @@ class RobotOCP:
         return self._warm_solver
 
     # ------------------------------------------------------------------ data of one solve
-    def params(self, task, start, margin, limits, torque_scale, h_ref) -> np.ndarray:
+    def params(self, task, start, margin, limits, torque_scale, h_ref, rate_scale: float = 1.0) -> np.ndarray:
+        """Parameter vector (:data:`PARAMS`): the line from ``start`` [m], the object, the
+        contact ``margin``, the Cartesian ``limits``, the torque and torque-rate limits times
+        ``torque_scale`` and ``rate_scale`` (the planner's tightening) and the time unit
+        ``h_ref`` [s] of the interval lengths."""
         u = task.direction
         a = np.array([1.0, 0.0, 0.0]) if abs(u[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
         e1 = np.cross(u, a)
@@ -362,7 +367,7 @@ class RobotOCP:
         b = task.body
         return np.array([*start, *e1, *e2, b.radius, b.height, b.friction, b.mass, margin, max(margin, task.min_normal_fraction),
                          limits.velocity, limits.acceleration, limits.jerk, limits.angular_velocity,
-                         limits.angular_acceleration, limits.angular_jerk, torque_scale, h_ref])
+                         limits.angular_acceleration, limits.angular_jerk, torque_scale, rate_scale, h_ref])
 
     def scale_vector(self, h_ref: float) -> np.ndarray:
         xsc, usc = self.xsc.copy(), self.usc.copy()

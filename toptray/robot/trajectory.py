@@ -116,6 +116,26 @@ class JointTrajectory:
         write_robot_csv(path, samples if samples is not None else self.sample_1khz())
 
 
+def torque_rates(robot, smp: RobotSamples) -> np.ndarray:
+    r"""The exact torque rates [N m / s] at the samples of a joint trajectory,
+
+    .. math:: \dot\tau = \frac{\partial \tau}{\partial q} \dot q + \frac{\partial \tau}{\partial \dot q} \ddot q
+        + M(q)\, \dddot q,
+
+    from pinocchio's RNEA derivatives (``computeRNEADerivatives``; its M is the upper triangle)
+    with the joint states of ``smp`` (the planner's own samples: the independent check instead
+    differences numeric torques)."""
+    import pinocchio as pin
+
+    model, data = robot.model, robot.model.createData()
+    out = np.empty_like(smp.q)
+    for i in range(smp.t.size):
+        pin.computeRNEADerivatives(model, data, smp.q[i], smp.dq[i], smp.ddq[i])
+        M = np.triu(data.M) + np.triu(data.M, 1).T
+        out[i] = data.dtau_dq @ smp.dq[i] + data.dtau_dv @ smp.ddq[i] + M @ smp.dddq[i]
+    return out
+
+
 def write_robot_csv(path, smp: RobotSamples) -> None:
     """The foundation CSV columns followed by q1..q7 and tau1..tau7, written atomically."""
     table = np.column_stack([samples_table(smp), smp.q, smp.tau])
