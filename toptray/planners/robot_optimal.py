@@ -19,8 +19,8 @@ Procedure:
    tray-level planner does: the contact margin, the Cartesian limits, the torque limits
    (``torque_scale``), the torque-rate limits (``rate_scale``; exact rates,
    :func:`toptray.robot.trajectory.torque_rates`) and the joint velocity limits
-   (``velocity_scale``) are divided by their measured excess on the exact 1 kHz samples and the problem is re-solved with a primal-dual
-   warm start. Every solve tries the solvers of :data:`toptray.robot.ocp.ROBOT_ATTEMPTS` in
+   (``velocity_scale``) are divided by their measured excess on the exact 1 kHz samples and
+   the problem is re-solved with a primal-dual warm start. Every solve tries the solvers of :data:`toptray.robot.ocp.ROBOT_ATTEMPTS` in
    turn until one converges (the first solve of a start leaves :data:`LAST_RESORT` for step 5).
 5. **Second start.** If no try of the first solve converged, steps 3-4 are repeated from the
    tray-level plan of the other analytic warm start (``scurve`` after ``paper`` and vice versa);
@@ -318,8 +318,7 @@ def _solve_rounds(ocp, rob, task, q0, w0, h_ref, ramp_max, max_rounds, first_tri
         pos_margin = pos_margin + 2.0 * np.maximum(over, 0.0)
         if rho_dq > 1 + TIGHTEN_TARGET:
             velocity_scale = tightened(velocity_scale, rho_dq)
-        done = not pos_out and rho_dq <= 1 + TIGHTEN_TARGET and rho_contact <= 1 + TIGHTEN_TARGET and rho_tau <= 1 + TIGHTEN_TARGET and rho_rate <= 1 + TIGHTEN_TARGET and all(r <= 1 + TIGHTEN_TARGET for r in rho.values())
-        if done:
+        if not pos_out and all(r <= 1 + TIGHTEN_TARGET for r in (rho_dq, rho_contact, rho_tau, rho_rate, *rho.values())):
             break
         if rho_contact > 1 + TIGHTEN_TARGET:
             margin = tightened_margin(margin, rho_contact)
