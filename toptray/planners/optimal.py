@@ -88,7 +88,10 @@ MAX_ROUNDS = 5
 #: reported as a worse local optimum. The NLP is non-convex and nearly degenerate where the
 #: optimum is bang-bang (which of two adjacent intervals carries a 0.1 ms jerk ramp): its local
 #: optima lie up to ~2e-4 above the exact S-curve where tilting cannot help (measured on the
-#: regression lines). 1e-3 is half of the issue's 0.2 % bar for the level-tray optimum.
+#: regression lines), and up to 3.7e-4 on lines within 4 deg of the vertical (150 random tasks
+#: with random limits, friction and margins: 9 above the bar by 5e-5 to 3.7e-4, all of them
+#: such lines; with no tolerance the other starts and the mesh twice as fine did not reach the
+#: bar either). 1e-3 is half of the issue's 0.2 % bar for the level-tray optimum.
 NEVER_SLOWER_TOL = 1e-3
 #: Wall-clock budget of one plan [s]: no new solve (tightening round or start) begins after it;
 #: each IPOPT solve is also capped at :data:`toptray.ocp.SOLVE_WALL_TIME`. Healthy plans of the
