@@ -6,7 +6,11 @@ import pytest
 
 from conftest import LINES, level_limits_closed_form, line_task, ruckig_duration
 from toptray import Status, check_csv, paper_task, plan
-from toptray.ocp import get_ocp
+from toptray.model import Cylinder, Limits, Task
+from toptray.ocp import exact_phase_layout, get_ocp
+from toptray.planners.optimal import EXACT_START
+from toptray.planners.paper import plan_paper
+from toptray.planners.scurve_planner import plan_scurve
 
 ruckig = pytest.importorskip("ruckig")
 
@@ -17,16 +21,77 @@ def ruckig_scurve(task):
     return ruckig_duration(task.distance, task.limits.velocity, a_acc, a_dec, task.limits.jerk)
 
 
-@pytest.mark.parametrize("name", ["paper", "horizontal", "down30"])
+@pytest.mark.parametrize("name", [n for n in LINES if not n.startswith("vertical")])
 def test_no_tilt_optimum_is_the_exact_scurve(name):
-    """The issue's bar: within 0.2 % of ruckig. The block mesh can represent the S-curve
-    exactly; the non-convex NLP may end in a neighbouring local optimum (seen: up to 2e-4)."""
+    """The issue's bar is 0.2 % of ruckig; the mesh carries these S-curves exactly, and the
+    solve starts there (EXACT_START). 1e-6: the solver's tolerance (1e-9 scaled) and the jerk
+    regularization (REG = 1e-9) move T* by about 1e-8 (measured: at most 8e-9); the earlier
+    start from afar ended in neighbouring local optima up to 3.2e-4 above ruckig."""
     task = line_task(name)
     res = plan(task, "optimal", tilt=False)
     assert res.status is Status.OPTIMAL, res.message
+    assert res.info["rounds"][0]["attempt"] == EXACT_START
     ref = ruckig_scurve(task)
-    assert abs(res.duration - ref) / ref < 2e-3
+    assert abs(res.duration - ref) / ref < 1e-6
     assert res.check.metrics["max_tilt_deg"] == 0.0
+
+
+@pytest.mark.parametrize("switches, T, ramp_max", [
+    ((0.01885, 0.16178), 0.18063, 0.01204),  # jerk phases longer than the ramp bound
+    ((0.00014, 0.68292), 0.68306, 0.0487),   # the paper's line: 0.14 ms jerk phases
+    ((0.05,), 0.1, 0.01),                    # acceleration limit not reached: one switch
+])
+def test_exact_phase_layout_puts_every_switch_on_a_node(switches, T, ramp_max):
+    """The layout's nodes r0 + k h (k = 0..N) carry each switch to rounding, its ramps are
+    within [0, ramp_max] and it spans the phase (the definitions, independent of how the
+    layout is searched)."""
+    N = 15
+    r0, h, r1 = exact_phase_layout(switches, T, N, ramp_max)
+    assert h > 0 and 0 <= r0 <= ramp_max and 0 <= r1 <= ramp_max
+    assert r0 + N * h + r1 == pytest.approx(T, rel=1e-12)
+    nodes = r0 + h * np.arange(N + 1)
+    for s in switches:
+        assert np.min(np.abs(nodes - s)) < 1e-12 * T
+
+
+def test_exact_phase_layout_says_when_there_is_none():
+    """Jerk phases of 3.9 and 3.9 intervals around 7.2 (a 0.107 s phase of a near-vertical
+    line, found on random tasks) fit no layout with ramps of at most 0.0071 s: worked by hand,
+    k1 = 3 needs r1 < 0 and k1 = 4 needs r1 = 0.0086 s."""
+    assert exact_phase_layout((0.02774414, 0.07902891), 0.10677305, 15, 0.0071182) is None
+    assert exact_phase_layout((), 0.1, 15, 0.01) is None  # no switch: every layout carries it
+
+
+def test_the_scurve_guess_is_exact_and_the_paper_guess_is_not():
+    """gap_residual of the guesses: the S-curve on an exact layout satisfies the collocation
+    to rounding; the paper plan (151 jerk segments) cannot be carried by 35 intervals."""
+    task = paper_task()
+    ocp = get_ocp(15, 2)
+    a_acc, a_dec = level_limits_closed_form(task)
+    ramps = (a_acc / task.limits.jerk, a_dec / task.limits.jerk)
+    s_traj, s_info = plan_scurve(task)
+    h_ref = max(s_info["phase_times"][0], s_info["phase_times"][2]) / ocp.N
+    X, U = ocp.guess(s_traj.progress, None, s_info["phase_times"], ramps, ramp_max=h_ref, exact=True)
+    assert ocp.gap_residual(X, U) < 1e-12
+    p_traj, p_info = plan_paper(task)
+    X, U = ocp.guess(p_traj.progress, p_traj.lean, p_info["phase_times"], ramps, ramp_max=h_ref, exact=True)
+    assert ocp.gap_residual(X, U) > 1e-4
+
+
+def test_an_optimum_within_the_tolerance_above_the_scurve_gives_way_to_the_scurve_start():
+    """A near-vertical line (86 deg downwards; a random task): the tilted optimum from the
+    paper start converged 4.7e-5 above the S-curve (within NEVER_SLOWER_TOL) and was returned
+    as it was; now the exact level-tray start and its tilted re-solve end at the S-curve
+    (1e-9: rounding and the regularization, see the no-tilt test)."""
+    el = np.radians(-86.0887)
+    task = Task(delta=0.088107 * np.array([np.cos(el), 0.0, np.sin(el)]), body=Cylinder(0.022364, 0.222543, friction=0.98703),
+                limits=Limits(velocity=0.396305, acceleration=5.53279, jerk=358.366, angular_velocity=0.905315,
+                              angular_acceleration=8.49782, angular_jerk=504.858), margin=0.272294)
+    res = plan(task, "optimal")
+    assert res.status is Status.OPTIMAL, res.message
+    scurve = plan(task, "scurve").duration
+    assert res.duration <= scurve * (1 + 1e-9)
+    assert any(r.get("attempt") == EXACT_START for r in res.info["rounds"])
 
 
 def test_level_tray_plan_writes_nothing_to_stderr(capfd):

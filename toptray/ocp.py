@@ -123,6 +123,46 @@ ATTEMPTS = {
 }
 
 
+def exact_phase_layout(switches, T: float, N: int, ramp_max: float = np.inf):
+    """A phase's block layout (r0, h, r1) -- a ramp r0, N equal intervals h and a ramp r1, with
+    r0 + N h + r1 = T [s] -- whose nodes carry every jerk switch of a plan's phase (times
+    ``switches`` in (0, T) from the phase start, at most two: an S-curve's phase), with both
+    ramps in [0, ``ramp_max``]; of the layouts that do, the one whose shorter ramp is longest.
+    None if there is none (or no switch: then every layout carries the plan exactly).
+
+    With switches s_1 < s_2 on the nodes k_1 < k_2 (counted from the end of the first ramp),
+    h = (s_2 - s_1) / (k_2 - k_1), r0 = s_1 - k_1 h, r1 = T - s_2 - (N - k_2) h; with one switch
+    s on node k, h is free within the interval that keeps both ramps in range (its midpoint is
+    taken)."""
+    s = np.sort(np.asarray(switches, dtype=float))
+    eps = 1e-12 * T
+    best, score = None, -np.inf
+
+    def consider(r0, h, r1):
+        nonlocal best, score
+        if h > 0 and -eps <= r0 <= ramp_max + eps and -eps <= r1 <= ramp_max + eps and min(r0, r1) > score:
+            best, score = (max(r0, 0.0), h, max(r1, 0.0)), min(r0, r1)
+
+    if s.size == 1:
+        for k in range(N + 1):
+            lo, hi = 0.0, np.inf  # h with r0 = s - k h and r1 = T - s - (N - k) h in [0, ramp_max]
+            for n, rest in ((k, s[0]), (N - k, T - s[0])):
+                if n == 0:
+                    if not (-eps <= rest <= ramp_max + eps):
+                        lo, hi = 1.0, 0.0
+                else:
+                    lo, hi = max(lo, (rest - ramp_max) / n), min(hi, rest / n)
+            if lo < hi and np.isfinite(hi):
+                h = 0.5 * (lo + hi)
+                consider(s[0] - k * h, h, T - s[0] - (N - k) * h)
+    elif s.size == 2:
+        for k1 in range(N):
+            for k2 in range(k1 + 1, N + 1):
+                h = (s[1] - s[0]) / (k2 - k1)
+                consider(s[0] - k1 * h, h, T - s[1] - (N - k2) * h)
+    return best
+
+
 @dataclass(frozen=True)
 class MotionScales:
     """Typical magnitudes of the motion [SI units], the units of the NLP's scaled variables:
@@ -506,15 +546,30 @@ class TrayOCP:
             w[self._ui[k]] = U[k]
         return w
 
-    def guess(self, progress, lean, phase_times, ramps) -> tuple[np.ndarray, np.ndarray]:
+    def guess(self, progress, lean, phase_times, ramps, ramp_max: float = np.inf,
+              exact: bool = False) -> tuple[np.ndarray, np.ndarray]:
         """Initial states and inputs from signals s(t), phi(t) (JerkSegments), the durations
         (t_acc, t_cruise, t_dec) of a plan's phases and the lengths (acceleration, deceleration)
-        of the jerk ramps at the ends of each phase."""
+        of the jerk ramps at the ends of each phase.
+
+        ``exact`` (a level tray, ``lean`` None): where :func:`exact_phase_layout` finds a phase
+        layout with the plan's jerk switches on its nodes and ramps of at most ``ramp_max`` [s]
+        (the bound of :meth:`bounds`), use it, so that the guess is the plan itself (see
+        :meth:`gap_residual`); otherwise, and for the other phases, ramps of the given lengths
+        (at most a quarter of the phase) and N equal intervals."""
         t_acc, t_cruise, t_dec = phase_times
         lengths = []
-        for T, ramp in ((t_acc, ramps[0]), (t_dec, ramps[1])):
-            ramp = min(ramp, 0.25 * T)
-            lengths.append((ramp, (T - 2 * ramp) / self.N, ramp))
+        starts = (0.0, t_acc + t_cruise)
+        for T, ramp, t0 in ((t_acc, ramps[0], starts[0]), (t_dec, ramps[1], starts[1])):
+            layout = None
+            if exact and lean is None:
+                b = progress.breaks
+                switches = b[(b > t0 + 1e-12 * T) & (b < t0 + T * (1 - 1e-12))] - t0
+                layout = exact_phase_layout(switches, T, self.N, ramp_max)
+            if layout is None:
+                ramp = min(ramp, 0.25 * T)
+                layout = (ramp, (T - 2 * ramp) / self.N, ramp)
+            lengths.append(layout)
         h = [lengths[0][0]] + [lengths[0][1]] * self.N + [lengths[0][2], t_cruise, lengths[1][0]] + [lengths[1][1]] * self.N + [lengths[1][2]]
         h = np.array(h)
         t = np.concatenate([[0.0], np.cumsum(h)])
@@ -531,6 +586,22 @@ class TrayOCP:
             U[:, 1] = np.where(h > 0, np.diff(X[:, 5]) / h, 0.0)
         U[:, 3] = np.append(np.diff(h), 0.0)
         return X, U
+
+    def gap_residual(self, X: np.ndarray, U: np.ndarray) -> float:
+        """Largest collocation gap |x_{k+1} - F(x_k, u_k)| of a guess (states X, inputs U as from
+        :meth:`guess`), each motion state relative to its largest magnitude along the guess: 0
+        up to rounding when the guess is an exact polynomial trajectory on the mesh."""
+        h, j = X[:-1, NX], U[:, :3]
+        worst = 0.0
+        for i in range(3):
+            p, v, a = X[:-1, 3 * i], X[:-1, 3 * i + 1], X[:-1, 3 * i + 2]
+            nxt = (p + h * (v + h * (a / 2 + h * j[:, i] / 6)), v + h * (a + h * j[:, i] / 2), a + h * j[:, i])
+            for c, pred in enumerate(nxt):
+                col = X[:, 3 * i + c]
+                size = float(np.max(np.abs(col)))
+                if size > 0:
+                    worst = max(worst, float(np.max(np.abs(col[1:] - pred))) / size)
+        return worst
 
     @property
     def warm_solver(self):

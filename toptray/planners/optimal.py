@@ -110,6 +110,18 @@ ITERATION_BUDGET = 4000
 REFINED_N_MAX = 60
 #: name of the start that re-solves the tilted problem from the level-tray optimum
 POLISH_START = "level-tray optimum"
+#: the ``attempt`` of a level-tray start whose guess is the S-curve exactly (its collocation gaps
+#: at most EXACT_GUESS_TOL relative, :meth:`toptray.ocp.TrayOCP.gap_residual`): the optimum
+#: itself, so the solve is IPOPT's primal-dual warm start from it (zero multipliers, the point
+#: kept 1e-10 from its bounds) rather than a try of :data:`toptray.ocp.ATTEMPTS`, which first
+#: pushes the point away from its many active bounds and then ends in a neighbouring local
+#: optimum. Measured with --no-tilt (T against ruckig): the paper's line +3.2e-4 in 49 + 5
+#: iterations before, -8e-9 in 25 now; 30 deg downwards +2.2e-4 before. Should the warm start
+#: fail, the tries follow from the same guess.
+EXACT_START = "exact start"
+#: largest relative collocation gap of a guess that counts as exact (rounding of the S-curve's
+#: evaluation is about 1e-15)
+EXACT_GUESS_TOL = 1e-9
 #: the ``attempt`` of the exact-Hessian warm start that finishes a quasi-Newton try stopped at
 #: IPOPT's acceptable level (a stall, :data:`toptray.ocp.STALL_ACCEPTABLE`). Measured (NLP time
 #: of whole plans, against the same code without the stall test): 48 tasks (see
@@ -205,16 +217,21 @@ def _vertical_line(task, scurve_plan, ocp, solver):
     return traj, info
 
 
-def _solve_from(task, ocp, start_name, ref_traj, ref_info, tilt, roll, max_rounds, budget, initial=None, exempt=False):
+def _solve_from(task, ocp, start_name, ref_traj, ref_info, tilt, roll, max_rounds, budget, initial=None, exempt=False,
+                multipliers=None, exact_only=False):
     """One solve (with its tightening rounds, none begun once the :class:`Budget` is spent) from
-    the given start, or from ``initial`` = (w0, h_ref, scale) of an earlier solve; returns
-    (traj, sol, rounds, margin, limits, (h_ref, scale)); ``exempt``: only the time limit counts.
+    the given start, or from ``initial`` = (w0, h_ref, scale) of an earlier solve, with that
+    solve's ``multipliers`` (lam_x, lam_g) if given (IPOPT's primal-dual warm start, then the
+    tries of :data:`toptray.ocp.ATTEMPTS` should it fail); returns (traj, sol, rounds, margin,
+    limits, (h_ref, scale)); ``exempt``: only the time limit counts; ``exact_only``: None
+    unless the start is a level-tray S-curve carried exactly by the mesh (EXACT_START).
     """
     N = ocp.N
 
     def spent():
         return budget.out_of_time if exempt else budget.spent
 
+    exact_start = False
     if initial is not None:
         w0, h_ref, scale = initial
     elif start_name == "cold":
@@ -224,8 +241,15 @@ def _solve_from(task, ocp, start_name, ref_traj, ref_info, tilt, roll, max_round
         # the jerk ramps of a level-tray S-curve: a_acc / j_max and a_dec / j_max
         a_acc, a_dec = level_tray_limits(task)
         ramps = (a_acc / task.limits.jerk, a_dec / task.limits.jerk)
-        X0, U0 = ocp.guess(ref_traj.progress, ref_traj.lean if tilt else None, ref_info["phase_times"], ramps)
         h_ref = max(ref_info["phase_times"][0], ref_info["phase_times"][2]) / N
+        level = start_name == "scurve" and not tilt
+        X0, U0 = ocp.guess(ref_traj.progress, ref_traj.lean if tilt else None, ref_info["phase_times"], ramps,
+                           ramp_max=h_ref, exact=level)
+        # the level-tray optimum is the S-curve itself: on a layout that carries it exactly, the
+        # solve starts there (EXACT_START)
+        exact_start = level and ocp.solver_name == "ipopt" and ocp.gap_residual(X0, U0) <= EXACT_GUESS_TOL
+    if exact_only and not exact_start:
+        return None
     if initial is None:
         # IPOPT: partly the warm start's magnitudes (MotionScales: the paper's experiment 64 instead of 113 iterations);
         # fatrop: the limits (with the plan's magnitudes it stalled on the paper's experiment)
@@ -237,14 +261,14 @@ def _solve_from(task, ocp, start_name, ref_traj, ref_info, tilt, roll, max_round
     for rnd in range(max_rounds + 1):
         params = ocp.params(task, margin, limits, h_ref, scale)
         lbx, ubx = ocp.bounds(task, limits, tilt=tilt, roll=roll, ramp_max=h_ref)
-        def solve(attempt, multipliers=(None, None), guess=None):
+        def solve(attempt, multipliers=(None, None), guess=None, label=None):
             sol = ocp.solve(params, lbx, ubx, w0 if guess is None else guess, *multipliers, attempt=attempt)
             budget.spend(sol.iterations)
             extra = {}
             warm = multipliers[0] is not None
             quasi_newton = ocp.solver_name == "ipopt" and not warm and attempt.startswith("quasi-newton")
             if ocp.solver_name == "ipopt":
-                extra["attempt"] = (STALL_POLISH if guess is not None else "warm start") if warm else attempt
+                extra["attempt"] = label or ((STALL_POLISH if guess is not None else "warm start") if warm else attempt)
                 extra["hessian"] = "limited-memory" if quasi_newton else "exact"
                 if attempt == "monotone" and not warm:
                     extra["barrier"] = "monotone"
@@ -260,13 +284,20 @@ def _solve_from(task, ocp, start_name, ref_traj, ref_info, tilt, roll, max_round
             return sol
 
         tries = list(ATTEMPTS)
-        sol = solve(tries[0], lam)
-        if rnd == 0 and ocp.solver_name == "ipopt":
-            # the further tries of this start (toptray.ocp.ATTEMPTS)
-            for attempt in tries[1:]:
-                if sol.success or spent():
-                    break
-                sol = solve(attempt)
+        if rnd == 0 and exact_start:
+            sol = solve("newton", (np.zeros(ocp.nw), np.zeros(ocp.ng)), label=EXACT_START)
+            pending = tries  # (only if it failed)
+        elif rnd == 0 and multipliers is not None and ocp.solver_name == "ipopt":
+            sol = solve("newton", multipliers)
+            pending = tries
+        else:
+            sol = solve(tries[0], lam)
+            pending = tries[1:] if (rnd == 0 and ocp.solver_name == "ipopt") else []
+        # the further tries of this start (toptray.ocp.ATTEMPTS)
+        for attempt in pending:
+            if sol.success or spent():
+                break
+            sol = solve(attempt)
         if not np.all(np.isfinite(sol.w)):
             traj = None
             break
@@ -387,20 +418,33 @@ def _plan_on_mesh(task: Task, N: int, interior: int, solver: str, warm_start: st
         if all_rounds and (budget.out_of_time or (budget.spent and not level)):
             timed_out = True
             break
+        # converged within the tolerance above the bar: only the level-tray start from the exact
+        # S-curve (EXACT_START) can still give a faster plan, cheaply and surely
+        within = best is not None and best[0].duration <= bar * (1 + NEVER_SLOWER_TOL)
+        if within and not (level and scurve_plan[0].duration < best[0].duration):
+            continue
         if start_name == "scurve":
             r_traj, r_info = scurve_plan
         else:
             r_traj, r_info = ref_traj, ref_info
-        traj, sol, rounds, margin, limits, unit = _solve_from(task, ocp, start_name, r_traj, r_info, start_tilt, roll,
-                                                              max_rounds, budget, exempt=level)
+        solved = _solve_from(task, ocp, start_name, r_traj, r_info, start_tilt, roll, max_rounds, budget,
+                             exempt=level, exact_only=within)
+        if solved is None:  # (its guess is not the S-curve exactly)
+            continue
+        traj, sol, rounds, margin, limits, unit = solved
         all_rounds += rounds
         ok = traj is not None and rounds[-1]["success"]
         unconfirmed = None
         if ok and tilt and not start_tilt:
             # the level-tray optimum is a KKT point of the restricted problem only: polish it in
             # the tilted one (its tilt gradient is not zero on an inclined line)
+            # from the exact S-curve (EXACT_START converged) with its multipliers: the tilted
+            # problem's primal-dual warm start stays at (or moves from) the S-curve instead of
+            # drifting to a slower neighbour first
+            exact = rounds[0].get("attempt") == EXACT_START and rounds[0]["success"]
             polish = _solve_from(task, ocp, POLISH_START, None, None, True, roll, max_rounds, budget,
-                                 initial=(sol.w, *unit)) if not budget.spent else None
+                                 initial=(sol.w, *unit), multipliers=(sol.lam_x, sol.lam_g) if exact else None) \
+                if not budget.spent else None
             if polish is not None:
                 all_rounds += polish[2]
             if polish is not None and polish[0] is not None and polish[2][-1]["success"] \
@@ -410,7 +454,7 @@ def _plan_on_mesh(task: Task, N: int, interior: int, solver: str, warm_start: st
                 unconfirmed = ("not run: budget spent" if polish is None else polish[2][-1]["status"])
         if ok and (best is None or traj.duration < best[0].duration):
             best = (traj, sol, rounds, margin, limits, unconfirmed)
-        if best is not None and (warm_start == "cold" or best[0].duration <= bar * (1 + NEVER_SLOWER_TOL)):
+        if best is not None and (warm_start == "cold" or best[0].duration <= bar):
             break
     if best is None:  # no start converged: keep the last iterate for inspection
         best = (traj, sol, rounds, margin, limits, None)
