@@ -438,10 +438,13 @@ def _plan_on_mesh(task: Task, N: int, interior: int, solver: str, warm_start: st
         if ok and tilt and not start_tilt:
             # the level-tray optimum is a KKT point of the restricted problem only: polish it in
             # the tilted one (its tilt gradient is not zero on an inclined line)
-            # from the exact S-curve (EXACT_START converged) with its multipliers: the tilted
-            # problem's primal-dual warm start stays at (or moves from) the S-curve instead of
-            # drifting to a slower neighbour first
-            exact = rounds[0].get("attempt") == EXACT_START and rounds[0]["success"]
+            # after an optimum within the tolerance above the bar: from the exact S-curve
+            # (EXACT_START converged) with its multipliers, the tilted problem's primal-dual warm
+            # start stays at (or moves down from) the S-curve instead of drifting to a slower
+            # neighbour (near-vertical lines: 1-75 iterations). Not after slower starts: there it
+            # took 156-223 iterations on the robot's re-plans (scaled limits), the tries from the
+            # S-curve 36-51
+            exact = within and rounds[0].get("attempt") == EXACT_START and rounds[0]["success"]
             polish = _solve_from(task, ocp, POLISH_START, None, None, True, roll, max_rounds, budget,
                                  initial=(sol.w, *unit), multipliers=(sol.lam_x, sol.lam_g) if exact else None) \
                 if not budget.spent else None
