@@ -78,15 +78,20 @@ def test_the_scurve_guess_is_exact_and_the_paper_guess_is_not():
     assert ocp.gap_residual(X, U) > 1e-4
 
 
-def test_an_optimum_within_the_tolerance_above_the_scurve_gives_way_to_the_scurve_start():
-    """A near-vertical line (86 deg downwards; a random task): the tilted optimum from the
-    paper start converged 4.7e-5 above the S-curve (within NEVER_SLOWER_TOL) and was returned
-    as it was; now the exact level-tray start and its tilted re-solve end at the S-curve
-    (1e-9: rounding and the regularization, see the no-tilt test)."""
+def _near_vertical_task():
+    """A line 86 deg downwards with random limits (found on random tasks): the tilted optimum
+    from the paper start converges 4.7e-5 above the S-curve, within NEVER_SLOWER_TOL."""
     el = np.radians(-86.0887)
-    task = Task(delta=0.088107 * np.array([np.cos(el), 0.0, np.sin(el)]), body=Cylinder(0.022364, 0.222543, friction=0.98703),
+    return Task(delta=0.088107 * np.array([np.cos(el), 0.0, np.sin(el)]), body=Cylinder(0.022364, 0.222543, friction=0.98703),
                 limits=Limits(velocity=0.396305, acceleration=5.53279, jerk=358.366, angular_velocity=0.905315,
                               angular_acceleration=8.49782, angular_jerk=504.858), margin=0.272294)
+
+
+def test_an_optimum_within_the_tolerance_above_the_scurve_gives_way_to_the_scurve_start():
+    """The near-vertical task's optimum was returned 4.7e-5 above the S-curve; now the exact
+    level-tray start and its tilted re-solve end at the S-curve (1e-9: rounding and the
+    regularization, see the no-tilt test)."""
+    task = _near_vertical_task()
     res = plan(task, "optimal")
     assert res.status is Status.OPTIMAL, res.message
     scurve = plan(task, "scurve").duration
@@ -224,7 +229,7 @@ def _tilted_starts_fail(monkeypatch, spare=()):
 
     def solve_from(task, ocp, start, ref_traj, ref_info, tilt, *args, **kwargs):
         out = real(task, ocp, start, ref_traj, ref_info, tilt, *args, **kwargs)
-        if tilt and start not in spare:
+        if out is not None and tilt and start not in spare:
             out[2][-1].update(success=False, status="Maximum_Iterations_Exceeded (forced by the test)")
         return out
 
@@ -242,6 +247,21 @@ def test_level_tray_optimum_is_never_called_optimal_unconfirmed(monkeypatch):
     assert "level-tray optimum" in res.message and "NOT optimal" in res.message
     scurve = plan(paper_task(), "scurve")
     assert res.duration == pytest.approx(scurve.duration, rel=2e-3)  # issue 3's bar for the level-tray optimum
+
+
+def test_an_unconfirmed_level_tray_optimum_does_not_replace_a_converged_one_within_the_tolerance(monkeypatch):
+    """On the near-vertical task the paper start converges within the tolerance above the
+    S-curve; when the tilted re-solve of the (faster) level-tray optimum then fails, the plan
+    is the converged optimum, still OPTIMAL, not the unconfirmed level-tray plan."""
+    from toptray.planners.optimal import POLISH_START
+
+    task = _near_vertical_task()
+    _tilted_starts_fail(monkeypatch, spare=("paper",))
+    res = plan(task, "optimal")
+    assert res.status is Status.OPTIMAL, res.message
+    attempts = [(r["start"], r.get("attempt")) for r in res.info["rounds"]]
+    assert ("scurve", EXACT_START) in attempts and any(s == POLISH_START for s, _ in attempts)
+    assert res.duration > plan(task, "scurve").duration  # the converged optimum, above the S-curve
 
 
 def test_level_tray_optimum_is_polished_with_tilt(monkeypatch):

@@ -455,7 +455,9 @@ def _plan_on_mesh(task: Task, N: int, interior: int, solver: str, warm_start: st
                 traj, sol, rounds, margin, limits, unit = polish
             else:
                 unconfirmed = ("not run: budget spent" if polish is None else polish[2][-1]["status"])
-        if ok and (best is None or traj.duration < best[0].duration):
+        # (after a converged optimum within the tolerance, a level-tray optimum the tilted
+        # re-solve did not confirm does not replace it)
+        if ok and (best is None or traj.duration < best[0].duration) and not (within and unconfirmed is not None):
             best = (traj, sol, rounds, margin, limits, unconfirmed)
         if best is not None and (warm_start == "cold" or best[0].duration <= bar):
             break
