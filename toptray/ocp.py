@@ -231,8 +231,10 @@ def scales(params: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return np.array(xsc, dtype=float), np.array(usc, dtype=float)
 
 
-def _poly(x, jerk, tau):
-    """State after tau [s] with constant jerk (exact cubic), for the three chains."""
+def _chain_step(x, jerk, tau) -> list:
+    """The 9 motion states after tau [s] with constant jerk (exact cubics) for the three chains,
+    from states ``x`` and ``jerk`` indexable by chain (CasADi symbols, or numpy arrays over
+    intervals)."""
     out = []
     for i in range(3):
         p, v, a = x[3 * i], x[3 * i + 1], x[3 * i + 2]
@@ -242,7 +244,12 @@ def _poly(x, jerk, tau):
             v + tau * (a + tau * j / 2),
             a + tau * j,
         ]
-    return ca.vertcat(*out)
+    return out
+
+
+def _poly(x, jerk, tau):
+    """State after tau [s] with constant jerk (exact cubic), for the three chains."""
+    return ca.vertcat(*_chain_step(x, jerk, tau))
 
 
 def _path(x, jerk, P):
@@ -591,16 +598,12 @@ class TrayOCP:
         """Largest collocation gap |x_{k+1} - F(x_k, u_k)| of a guess (states X, inputs U as from
         :meth:`guess`), each motion state relative to its largest magnitude along the guess: 0
         up to rounding when the guess is an exact polynomial trajectory on the mesh."""
-        h, j = X[:-1, NX], U[:, :3]
+        predicted = _chain_step(X[:-1, :NX].T, U[:, :3].T, X[:-1, NX])
         worst = 0.0
-        for i in range(3):
-            p, v, a = X[:-1, 3 * i], X[:-1, 3 * i + 1], X[:-1, 3 * i + 2]
-            nxt = (p + h * (v + h * (a / 2 + h * j[:, i] / 6)), v + h * (a + h * j[:, i] / 2), a + h * j[:, i])
-            for c, pred in enumerate(nxt):
-                col = X[:, 3 * i + c]
-                size = float(np.max(np.abs(col)))
-                if size > 0:
-                    worst = max(worst, float(np.max(np.abs(col[1:] - pred))) / size)
+        for c, pred in enumerate(predicted):
+            size = float(np.max(np.abs(X[:, c])))
+            if size > 0:
+                worst = max(worst, float(np.max(np.abs(X[1:, c] - pred))) / size)
         return worst
 
     @property
