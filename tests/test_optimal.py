@@ -7,8 +7,9 @@ import pytest
 from conftest import LINES, level_limits_closed_form, line_task, ruckig_duration
 from toptray import Status, check_csv, paper_task, plan
 from toptray.model import Cylinder, Limits, Task
-from toptray.ocp import exact_phase_layout, get_ocp
-from toptray.planners.optimal import EXACT_START
+from toptray.ocp import NX, exact_phase_layout, get_ocp
+from toptray.planners.optimal import (DEFAULT_N, EXACT_START, ITERATION_BUDGET, MAX_ROUNDS, NEVER_SLOWER_TOL,
+                                     TIME_LIMIT, Budget, _reference_plan, _solve_from)
 from toptray.planners.paper import plan_paper
 from toptray.planners.scurve_planner import plan_scurve
 
@@ -148,13 +149,55 @@ def test_optimal_faster_than_paper_where_tilting_helps(name):
 
 
 def test_only_the_lean_in_the_vertical_plane_pays():
-    """The tray may roll about the line's horizontal direction too; the optimum does not."""
+    """The tray may roll about the line's horizontal direction too; the plan does not (its
+    fields say so; that the solver finds rolling does not pay is the rolled-start test below)."""
     for name in ("paper", "up45_sideways"):
         res = plan(line_task(name), "optimal")
         assert res.info["roll"] is True
         assert res.info["max_roll_deg"] < 1e-3
         assert res.trajectory.roll is not None
         assert np.max(np.abs(res.trajectory.roll.x)) < 1e-5
+
+
+def _rolled(ocp, sol, amplitude):
+    """The states and jerks of a solution with the roll replaced by psi(t) = A sin^2(pi t / T)
+    (level at both ends, its jerks the differences of psi'' over the intervals)."""
+    X, U = sol.X.copy(), sol.U.copy()
+    h = X[:-1, NX]
+    t = np.concatenate([[0.0], np.cumsum(h)])
+    w = np.pi / t[-1]
+    X[:, 6] = amplitude * np.sin(w * t) ** 2
+    X[:, 7] = amplitude * w * np.sin(2 * w * t)
+    X[:, 8] = 2 * amplitude * w**2 * np.cos(2 * w * t)
+    X[[0, -1], 6:9] = 0.0
+    U[:, 2] = np.where(h > 0, np.diff(X[:, 8]) / np.maximum(h, 1e-12), 0.0)
+    return ocp.pack(X, U)
+
+
+@pytest.mark.parametrize("name", ["paper", "up45_sideways"])
+def test_a_rolled_start_comes_back_level_sideways(name):
+    """The plan's zero roll alone shows nothing: every start is mirror-symmetric about the
+    line's vertical plane (roll 0), and so are the problem and hence IPOPT's iterates, so the
+    roll stays exactly 0. From a start rolled by up to 5 deg (the symmetry broken) the solver
+    itself finds that rolling does not pay: it converges with the roll back at 0 (1e-3 deg: the
+    plan's own bound above; measured below 1e-12) and no faster than the roll-free optimum
+    (measured: the same T* to 1e-14 on the paper's line, a neighbouring optimum 3.4e-5 slower
+    sideways, within NEVER_SLOWER_TOL)."""
+    task = line_task(name)
+    ocp = get_ocp(DEFAULT_N)
+    ref_name, ref_traj, ref_info = _reference_plan(task)
+    level, sol, _, _, _, unit = _solve_from(task, ocp, ref_name, ref_traj, ref_info, True, True, MAX_ROUNDS,
+                                            Budget(TIME_LIMIT, ITERATION_BUDGET))
+    assert sol.success and np.max(np.abs(sol.X[:, 6])) == 0.0  # (the symmetric start)
+    w0 = _rolled(ocp, sol, np.radians(5.0))
+    assert np.degrees(np.max(np.abs(w0[ocp._xi[:, 6]]))) > 2.0  # (the nodes miss the peak, mid-cruise)
+    traj, sol, rounds, _, _, _ = _solve_from(task, ocp, "rolled", None, None, True, True, MAX_ROUNDS,
+                                             Budget(TIME_LIMIT, ITERATION_BUDGET), initial=(w0, *unit))
+    assert rounds[-1]["success"], rounds
+    assert np.degrees(np.max(np.abs(sol.X[:, 6]))) < 1e-3
+    assert np.max(np.abs(traj.roll.x)) < 1e-5
+    assert traj.duration >= level.duration * (1 - 1e-9)
+    assert traj.duration <= level.duration * (1 + NEVER_SLOWER_TOL)
 
 
 def test_paper_experiment_reductions():
