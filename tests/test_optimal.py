@@ -100,6 +100,22 @@ def test_an_optimum_within_the_tolerance_above_the_scurve_gives_way_to_the_scurv
     assert any(r.get("attempt") == EXACT_START for r in res.info["rounds"])
 
 
+def test_a_level_start_whose_s_curve_needs_longer_ramps_is_still_exact():
+    """A line 87 deg upwards with a low jerk limit (110 m/s^3; found on random tasks): no layout
+    carries the S-curve's switches with ramps of at most h_ref, so its optimum stayed 8.0e-5
+    above the S-curve; with the ramp bound relaxed for the level-tray start
+    (EXACT_RAMP_FACTORS) the exact start and its tilted re-solve end at the S-curve (1e-9 as
+    above)."""
+    el = np.radians(86.8413)
+    task = Task(delta=0.090306 * np.array([np.cos(el), 0.0, np.sin(el)]), body=Cylinder(0.019764, 0.314547, friction=0.412403),
+                limits=Limits(velocity=0.24278, acceleration=3.07204, jerk=110.727, angular_velocity=2.26216,
+                              angular_acceleration=4.73043, angular_jerk=169.420))
+    res = plan(task, "optimal")
+    assert res.status is Status.OPTIMAL, res.message
+    assert res.duration <= plan(task, "scurve").duration * (1 + 1e-9)
+    assert any(r.get("attempt") == EXACT_START and r["success"] for r in res.info["rounds"])
+
+
 def test_level_tray_plan_writes_nothing_to_stderr(capfd):
     """CasADi counts the fixed tilt states as equalities and warned on every level-tray solve
     that the NLP is overconstrained (673 for 500 variables at N = 15): a false alarm, as IPOPT

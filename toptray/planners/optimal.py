@@ -122,6 +122,10 @@ EXACT_START = "exact start"
 #: largest relative collocation gap of a guess that counts as exact (rounding of the S-curve's
 #: evaluation is about 1e-15)
 EXACT_GUESS_TOL = 1e-9
+#: ramp bounds (in units of h_ref, the mean interval of the longer phase) tried in turn for the
+#: level-tray start until a layout carries the S-curve exactly (:func:`toptray.ocp.exact_phase_layout`);
+#: that start and its re-solve with tilt then keep the bound it needed
+EXACT_RAMP_FACTORS = (1.0, 1.5, 2.0, 3.0)
 #: the ``attempt`` of the exact-Hessian warm start that finishes a quasi-Newton try stopped at
 #: IPOPT's acceptable level (a stall, :data:`toptray.ocp.STALL_ACCEPTABLE`). Measured (NLP time
 #: of whole plans, against the same code without the stall test): 48 tasks (see
@@ -220,10 +224,10 @@ def _vertical_line(task, scurve_plan, ocp, solver):
 def _solve_from(task, ocp, start_name, ref_traj, ref_info, tilt, roll, max_rounds, budget, initial=None, exempt=False,
                 multipliers=None, exact_only=False):
     """One solve (with its tightening rounds, none begun once the :class:`Budget` is spent) from
-    the given start, or from ``initial`` = (w0, h_ref, scale) of an earlier solve, with that
+    the given start, or from ``initial`` = (w0, h_ref, scale, ramp_max) of an earlier solve, with that
     solve's ``multipliers`` (lam_x, lam_g) if given (IPOPT's primal-dual warm start, then the
     tries of :data:`toptray.ocp.ATTEMPTS` should it fail); returns (traj, sol, rounds, margin,
-    limits, (h_ref, scale)); ``exempt``: only the time limit counts; ``exact_only``: None
+    limits, (h_ref, scale, ramp_max)); ``exempt``: only the time limit counts; ``exact_only``: None
     unless the start is a level-tray S-curve carried exactly by the mesh (EXACT_START).
     """
     N = ocp.N
@@ -233,21 +237,27 @@ def _solve_from(task, ocp, start_name, ref_traj, ref_info, tilt, roll, max_round
 
     exact_start = False
     if initial is not None:
-        w0, h_ref, scale = initial
+        w0, h_ref, scale, ramp_max = initial
     elif start_name == "cold":
         X0, U0 = _cold_guess(ocp, task)
         h_ref = task.distance / task.limits.velocity / N
+        ramp_max = h_ref
     else:
         # the jerk ramps of a level-tray S-curve: a_acc / j_max and a_dec / j_max
         a_acc, a_dec = level_tray_limits(task)
         ramps = (a_acc / task.limits.jerk, a_dec / task.limits.jerk)
         h_ref = max(ref_info["phase_times"][0], ref_info["phase_times"][2]) / N
         level = start_name == "scurve" and not tilt
-        X0, U0 = ocp.guess(ref_traj.progress, ref_traj.lean if tilt else None, ref_info["phase_times"], ramps,
-                           ramp_max=h_ref, exact=level)
         # the level-tray optimum is the S-curve itself: on a layout that carries it exactly, the
-        # solve starts there (EXACT_START)
-        exact_start = level and ocp.solver_name == "ipopt" and ocp.gap_residual(X0, U0) <= EXACT_GUESS_TOL
+        # solve starts there (EXACT_START), with the ramp bound relaxed if it needs longer ramps
+        for ramp_max in [h_ref * f for f in (EXACT_RAMP_FACTORS if level else (1.0,))]:
+            X0, U0 = ocp.guess(ref_traj.progress, ref_traj.lean if tilt else None, ref_info["phase_times"], ramps,
+                               ramp_max=ramp_max, exact=level)
+            exact_start = level and ocp.solver_name == "ipopt" and ocp.gap_residual(X0, U0) <= EXACT_GUESS_TOL
+            if exact_start or not level:
+                break
+        if level and not exact_start:
+            ramp_max = h_ref
     if exact_only and not exact_start:
         return None
     if initial is None:
@@ -260,7 +270,7 @@ def _solve_from(task, ocp, start_name, ref_traj, ref_info, tilt, roll, max_round
     rounds, traj, sol, lam = [], None, None, (None, None)
     for rnd in range(max_rounds + 1):
         params = ocp.params(task, margin, limits, h_ref, scale)
-        lbx, ubx = ocp.bounds(task, limits, tilt=tilt, roll=roll, ramp_max=h_ref)
+        lbx, ubx = ocp.bounds(task, limits, tilt=tilt, roll=roll, ramp_max=ramp_max)
         def solve(attempt, multipliers=(None, None), guess=None, label=None):
             sol = ocp.solve(params, lbx, ubx, w0 if guess is None else guess, *multipliers, attempt=attempt)
             budget.spend(sol.iterations)
@@ -318,7 +328,7 @@ def _solve_from(task, ocp, start_name, ref_traj, ref_info, tilt, roll, max_round
         if changes:
             limits = replace(limits, **changes)
         w0, lam = sol.w, (sol.lam_x, sol.lam_g)
-    return traj, sol, rounds, margin, limits, (h_ref, scale)
+    return traj, sol, rounds, margin, limits, (h_ref, scale, ramp_max)
 
 
 def plan_optimal(
