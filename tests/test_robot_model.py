@@ -173,6 +173,29 @@ def test_start_configuration_must_be_valid_and_level(robot):
         start_configuration(robot, q)
 
 
+def test_a_tilted_start_configuration_is_refused_with_a_level_one_that_passes(robot):
+    """The refusal names a nearby level configuration, printed as --start-q arguments: taken as
+    they are printed, they pass the level check (the tray normal within 1e-4 deg of z, pinocchio's
+    forward kinematics) with the tray at the same point (1e-6 m: IK tolerance and the printed
+    digits) and near the given joints (the IK's null-space pull towards them)."""
+    from toptray.errors import InvalidInput
+
+    q = ready_configuration(robot).copy()
+    q[5] += 0.05  # tilts the tray by about 3 deg
+    with pytest.raises(InvalidInput, match="not level") as info:
+        start_configuration(robot, q)
+    message = str(info.value)
+    assert "\n" not in message
+    suggested = np.array([float(v) for v in message.split("--start-q ")[1].split()])
+    assert suggested.shape == (7,)
+    q_level = start_configuration(robot, suggested)
+    p_given, _ = tray_pose(robot, q)
+    p_level, R_level = tray_pose(robot, q_level)
+    assert np.degrees(np.arccos(min(R_level[2, 2], 1.0))) < 1e-4
+    assert np.linalg.norm(p_level - p_given) < 1e-6
+    assert np.max(np.abs(q_level - q)) < 0.1
+
+
 def test_joint_check_finds_a_velocity_and_a_torque_violation(robot):
     q0 = ready_configuration(robot)
     t = np.arange(0.0, 0.5, 1e-3)

@@ -56,6 +56,9 @@ N_CRUISE = 4
 #: 15; the tray-level comparison in the results uses the same N
 DEFAULT_ROBOT_N = 6
 REACH_POINTS = 41
+#: largest tray tilt [deg] of a start configuration: the object must stand on a level tray at
+#: rest (0.01 deg would move the CoP of the paper's cylinder by 0.2 % of its radius)
+START_TILT_TOL = 1e-4
 #: a joint closer than this to a position limit along the line [rad] is reported as blocking
 LIMIT_CLEARANCE = 1e-3
 
@@ -75,11 +78,24 @@ def start_configuration(robot, start_q) -> np.ndarray:
     if bad.size:
         j = int(bad[0])
         raise InvalidInput(f"start configuration: q{j + 1} = {q0[j]:.4f} rad is outside [{lim.position_min[j]:.4f}, {lim.position_max[j]:.4f}]")
-    _, R = tray_pose(robot, q0)
+    p, R = tray_pose(robot, q0)
     tilt = np.degrees(np.arccos(np.clip(R[2, 2], -1.0, 1.0)))
-    if tilt > 1e-4:
-        raise InvalidInput(f"start configuration {np.round(q0, 4).tolist()}: the tray is not level (tilted {tilt:.3g} deg)")
+    if tilt > START_TILT_TOL:
+        raise InvalidInput(f"start configuration {np.round(q0, 4).tolist()}: the tray is not level (tilted {tilt:.3g} deg)"
+                           + _level_suggestion(robot, p, q0))
     return q0
+
+
+def _level_suggestion(robot, position, q0) -> str:
+    """The tail of the not-level message: a configuration near q0 (IK from q0 with its
+    null-space pull towards q0) with the tray level at the same point, printed to 1e-8 rad so
+    that it passes as --start-q (rounding tilts the tray by about 1e-6 deg, START_TILT_TOL
+    allows 1e-4); empty if the IK finds none."""
+    try:
+        q, _ = solve_ik(robot, position, (0.0, 0.0, 1.0), q0)
+    except Infeasible:
+        return "; no level configuration puts the tray at the same point"
+    return "; a level one with the tray at the same point: --start-q " + " ".join(f"{v:.8f}" for v in q)
 
 
 def reachability(robot, task: Task, q0: np.ndarray, points: int = REACH_POINTS) -> list:
