@@ -165,9 +165,16 @@ def load_panda(body: Cylinder | None, tray_offset: float = DEFAULT_TRAY_OFFSET, 
 
 def ready_configuration(robot: PandaTray) -> np.ndarray:
     """The default start: :data:`READY_SEED` refined by IK to an exactly level tray at R's
-    position in the x-z plane (y = 0)."""
+    position in the x-z plane (y = 0). Computed once per tray offset and joint position limits
+    (the kinematics do not depend on the payload)."""
     from .ik import solve_ik, tray_pose
 
-    p, _ = tray_pose(robot, READY_SEED)
-    q, _ = solve_ik(robot, [p[0], 0.0, p[2]], (0.0, 0.0, 1.0), READY_SEED)
-    return q
+    lim = robot.limits
+    key = (robot.tray_offset, tuple(lim.position_min), tuple(lim.position_max))
+    if key not in _READY:
+        p, _ = tray_pose(robot, READY_SEED)
+        _READY[key], _ = solve_ik(robot, [p[0], 0.0, p[2]], (0.0, 0.0, 1.0), READY_SEED)
+    return _READY[key].copy()
+
+
+_READY: dict = {}

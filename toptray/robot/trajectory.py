@@ -110,7 +110,11 @@ class JointTrajectory:
                             q=q, dq=dq, ddq=ddq, dddq=dddq, tau=tau)
 
     def sample_1khz(self) -> RobotSamples:
-        return self.sample(sample_times(self.duration))
+        """The samples at 1 kHz, computed once per trajectory (the planner's last check and the
+        final check sample the same plan; the joints are fixed at construction)."""
+        if getattr(self, "_samples_1khz", None) is None:
+            self._samples_1khz = self.sample(sample_times(self.duration))
+        return self._samples_1khz
 
     def to_csv(self, path: str | os.PathLike, samples: RobotSamples | None = None) -> None:
         write_robot_csv(path, samples if samples is not None else self.sample_1khz())
@@ -129,9 +133,11 @@ def torque_rates(robot, smp: RobotSamples) -> np.ndarray:
 
     model, data = robot.model, robot.model.createData()
     out = np.empty_like(smp.q)
+    lower = np.tril_indices(model.nv, -1)
     for i in range(smp.t.size):
         pin.computeRNEADerivatives(model, data, smp.q[i], smp.dq[i], smp.ddq[i])
-        M = np.triu(data.M) + np.triu(data.M, 1).T
+        M = data.M.copy()
+        M[lower] = M.T[lower]  # the upper triangle mirrored
         out[i] = data.dtau_dq @ smp.dq[i] + data.dtau_dv @ smp.ddq[i] + M @ smp.dddq[i]
     return out
 
