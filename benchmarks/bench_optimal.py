@@ -34,11 +34,15 @@ def main(argv=None) -> int:
     print(f"1. solve time, paper experiment, N = 15 (median of {reps})")
     rows = [("ipopt cold", dict(warm_start="cold")), ("ipopt warm (paper)", {}), ("fatrop warm (paper)", dict(solver="fatrop"))]
     cold = None
-    print(f"   {'variant':22s} {'NLP s':>8s} {'plan s':>8s} {'vs cold':>8s} {'iters':>6s} {'vars':>5s}  T* [s]  status")
+    print(f"   {'variant':22s} {'NLP s':>8s} {'plan s':>8s} {'vs cold':>8s} {'iters':>6s} {'ms/it':>6s} {'vars':>5s}  T* [s]  status")
     for name, opts in rows:
         res, t_nlp, t_tot = timed_plans(task, reps, **opts)
         cold = t_nlp if cold is None else cold
-        print(f"   {name:22s} {t_nlp:8.3f} {t_tot:8.3f} {t_nlp / cold:8.2f} {res.info['iterations']:6d} {res.info['n_variables']:5d}  {res.duration:.5f} {res.status.value}")
+        its = res.info["iterations"]
+        print(f"   {name:22s} {t_nlp:8.3f} {t_tot:8.3f} {t_nlp / cold:8.2f} {its:6d} {1e3 * t_nlp / max(its, 1):6.1f} "
+              f"{res.info['n_variables']:5d}  {res.duration:.5f} {res.status.value}")
+    print("   (ms/it: the NLP time over all solves divided by their iterations, fixed costs per solve included;\n"
+          "    the 50 ms target at this cost would need at most 50 / (ms/it) iterations in all)")
 
     print("\n2. mesh convergence (IPOPT, warm)")
     Ns = (6, 10, 15) if args.quick else (6, 10, 15, 20, 30, 40)

@@ -66,7 +66,8 @@ def main(argv=None) -> int:
         i = r.info
         print(f"   derivatives {i['derivatives']:9s}: NLP {statistics.median(nlp):.2f} s, whole plan {statistics.median(total):.2f} s "
               f"(target <= 2 s, stretch <= 0.5 s); {i['n_variables']} variables, {i['n_constraints']} constraints, "
-              f"{i['iterations']} iterations over {len(i['rounds'])} solves; first plan incl. build {build:.0f} s")
+              f"{i['iterations']} iterations over {len(i['rounds'])} solves ({1e3 * statistics.median(nlp) / max(i['iterations'], 1):.0f} ms "
+              f"each); first plan incl. build {build:.0f} s")
         print(f"   T* robot {r.duration:.4f} s, tray-level {i['tray_level_duration']:.4f} s; status {r.status.value}; "
               f"kinematics: {i['kinematics_backend']}")
 
