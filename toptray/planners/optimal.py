@@ -250,14 +250,13 @@ def _solve_from(task, ocp, start_name, ref_traj, ref_info, tilt, roll, max_round
         level = start_name == "scurve" and not tilt
         # the level-tray optimum is the S-curve itself: on a layout that carries it exactly, the
         # solve starts there (EXACT_START), with the ramp bound relaxed if it needs longer ramps
-        for ramp_max in [h_ref * f for f in (EXACT_RAMP_FACTORS if level else (1.0,))]:
+        # (if none does: the guess and the bound of h_ref, as for the other starts)
+        for ramp_max in [h_ref * f for f in (EXACT_RAMP_FACTORS if level else (1.0,))] + [h_ref]:
             X0, U0 = ocp.guess(ref_traj.progress, ref_traj.lean if tilt else None, ref_info["phase_times"], ramps,
                                ramp_max=ramp_max, exact=level)
             exact_start = level and ocp.solver_name == "ipopt" and ocp.gap_residual(X0, U0) <= EXACT_GUESS_TOL
             if exact_start or not level:
                 break
-        if level and not exact_start:
-            ramp_max = h_ref
     if exact_only and not exact_start:
         return None
     if initial is None:

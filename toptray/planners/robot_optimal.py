@@ -90,7 +90,7 @@ def _level_suggestion(robot, position, q0) -> str:
     """The tail of the not-level message: a configuration near q0 (IK from q0 with its
     null-space pull towards q0) with the tray level at the same point, printed to 1e-8 rad so
     that it passes as --start-q (rounding tilts the tray by about 1e-6 deg, START_TILT_TOL
-    allows 1e-4); empty if the IK finds none."""
+    allows 1e-4), or that there is none (the IK does not reach a level tray there from q0)."""
     try:
         q, _ = solve_ik(robot, position, (0.0, 0.0, 1.0), q0)
     except Infeasible:

@@ -163,6 +163,10 @@ def load_panda(body: Cylinder | None, tray_offset: float = DEFAULT_TRAY_OFFSET, 
     return PandaTray(model, model.getFrameId(TRAY_FRAME), tray_offset, body, limits, tray_mass, tray_side)
 
 
+#: ready configurations computed so far, by (tray offset, position limits) (see ready_configuration)
+_READY: dict = {}
+
+
 def ready_configuration(robot: PandaTray) -> np.ndarray:
     """The default start: :data:`READY_SEED` refined by IK to an exactly level tray at R's
     position in the x-z plane (y = 0). Computed once per tray offset and joint position limits
@@ -176,5 +180,3 @@ def ready_configuration(robot: PandaTray) -> np.ndarray:
         _READY[key], _ = solve_ik(robot, [p[0], 0.0, p[2]], (0.0, 0.0, 1.0), READY_SEED)
     return _READY[key].copy()
 
-
-_READY: dict = {}
