@@ -202,8 +202,8 @@ def test_a_rolled_start_comes_back_level_sideways(name):
     task = line_task(name)
     ocp = get_ocp(DEFAULT_N)
     ref_name, ref_traj, ref_info = _reference_plan(task)
-    level, sol, _, _, _, unit = _solve_from(task, ocp, ref_name, ref_traj, ref_info, True, True, MAX_ROUNDS,
-                                            Budget(TIME_LIMIT, ITERATION_BUDGET))
+    roll_free, sol, _, _, _, unit = _solve_from(task, ocp, ref_name, ref_traj, ref_info, True, True, MAX_ROUNDS,
+                                                Budget(TIME_LIMIT, ITERATION_BUDGET))
     assert sol.success and np.max(np.abs(sol.X[:, 6])) == 0.0  # (the symmetric start)
     w0 = _rolled(ocp, sol, np.radians(5.0))
     assert np.degrees(np.max(np.abs(w0[ocp._xi[:, 6]]))) > 2.0  # (the nodes miss the peak, mid-cruise)
@@ -212,8 +212,8 @@ def test_a_rolled_start_comes_back_level_sideways(name):
     assert rounds[-1]["success"], rounds
     assert np.degrees(np.max(np.abs(sol.X[:, 6]))) < 1e-3
     assert np.max(np.abs(traj.roll.x)) < 1e-5
-    assert traj.duration >= level.duration * (1 - 1e-9)
-    assert traj.duration <= level.duration * (1 + NEVER_SLOWER_TOL)
+    assert traj.duration >= roll_free.duration * (1 - 1e-9)
+    assert traj.duration <= roll_free.duration * (1 + NEVER_SLOWER_TOL)
 
 
 def test_paper_experiment_reductions():
