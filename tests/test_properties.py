@@ -7,8 +7,14 @@ return a plan that passes the independent 1 kHz check, or a typed failure with a
 never a plan that fails the check presented as a result, never an unhandled exception.
 
 Profiles (``TOPTRAY_PROPERTY_PROFILE``): ``ci`` (default, a few minutes on 2 cores) and
-``release`` (ten times the examples). ``derandomize=True``: the same cases on every run.
-The outcome counts are printed at the end of the pytest run.
+``release`` (ten times the examples). ``derandomize=True`` fixes the seed: two runs of the same
+code draw the same cases, but a change elsewhere can change the later ones even where it changes
+no plan (measured: test_more_friction_never_slower[optimal], release profile, before and after
+a planner change that left these plans identical: the same first 6 examples, then different
+ones). The falsifying example Hypothesis prints shows numpy arrays to 8 digits only, so every
+task a failing example planned is also printed as an exact Python expression
+(:func:`reproducer`, through ``hypothesis.note``) that plans it again. The outcome counts are
+printed at the end of the pytest run.
 """
 
 from __future__ import annotations
@@ -20,7 +26,7 @@ import time
 
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, Phase, given, settings
+from hypothesis import HealthCheck, Phase, given, note, settings
 from hypothesis import strategies as st
 
 from toptray import Cylinder, Limits, Status, Task, plan
@@ -85,6 +91,15 @@ def describe(task) -> str:
             f"{lim.jerk:.3g}, {lim.angular_velocity:.3g}, {lim.angular_acceleration:.3g}, {lim.angular_jerk:.3g})")
 
 
+def reproducer(task) -> str:
+    """The task as a Python expression that rebuilds it exactly (repr of every float)."""
+    lim = task.limits
+    limits = ", ".join(f"{k}={getattr(lim, k)!r}" for k in lim.__dataclass_fields__)
+    b = task.body
+    return (f"Task(np.array({[float(v) for v in task.delta]!r}), Cylinder({b.radius!r}, {b.height!r}, {b.mass!r}, "
+            f"{b.friction!r}), Limits({limits}), start=np.array({[float(v) for v in task.start]!r}), margin={task.margin!r})")
+
+
 def reason(res) -> str:
     """A short class of a failure message (for the outcome table)."""
     msg = res.message.lower()
@@ -103,6 +118,7 @@ def judged(task, method, **options):
     t0 = time.perf_counter()
     if method == "optimal":
         options.setdefault("time_limit", SAFETY_TIME_LIMIT)
+    note(f"planned with {method} {options or ''}: {reproducer(task)}")
     res = plan(task, method, **options)
     if time.perf_counter() - t0 > SLOW_PLAN:
         OUTCOMES[f"  slow {method} plan ({time.perf_counter() - t0:.0f} s, {res.status.value}): {describe(task)}"] += 1
