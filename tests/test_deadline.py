@@ -6,7 +6,7 @@ import time
 import numpy as np
 import pytest
 
-from toptray import paper_task, plan
+from toptray import Status, paper_task, plan
 from toptray.deadline import DeadlineExceeded, call_with_deadline
 
 pytestmark = pytest.mark.skipif(not hasattr(os, "fork"), reason="needs os.fork")
@@ -39,7 +39,7 @@ def test_fatrop_past_its_deadline_is_a_loud_failure(monkeypatch, capsys, tmp_pat
 
     monkeypatch.setattr(ocp, "FATROP_DEADLINE", 1e-4)
     res = plan(paper_task(), "optimal", solver="fatrop")
-    assert not res.ok and res.trajectory is None
+    assert not res.ok and res.trajectory is None and res.status is Status.FAILED
     assert "deadline exceeded" in res.message
     out = tmp_path / "never.csv"
     assert cli.main(["plan", "--solver", "fatrop", "--out", str(out)]) == 3

@@ -34,11 +34,28 @@ def test_nan_from_the_nlp_is_a_failed_plan(monkeypatch, capsys, tmp_path):
 
     monkeypatch.setattr(ocp, "scaled_solve", _nan_solve)
     res = plan(paper_task(), "optimal")
-    assert not res.ok and res.status in (Status.FAILED, Status.INFEASIBLE) and res.message
+    # FAILED, not INFEASIBLE: a solver without a usable iterate proves nothing about the task
+    # (the paper's experiment has verified plans)
+    assert not res.ok and res.status is Status.FAILED and res.trajectory is None
+    assert "solver failed" in res.message
     out = tmp_path / "p.csv"
     assert cli.main(["plan", "--out", str(out)]) == 3
     assert not out.exists() and os.listdir(tmp_path) == []
     assert capsys.readouterr().err.count("\n") == 1
+
+
+def test_nan_from_the_robot_nlp_is_a_failed_plan_not_an_unreachable_line(monkeypatch, capsys):
+    """The robot NLP returns NaN from every solve: FAILED (exit 3) with the solver named; the
+    same line is reachable (its plan is verified in test_robot_plan), so INFEASIBLE would be
+    a false claim."""
+    import toptray.robot.ocp as robot_ocp
+
+    monkeypatch.setattr(robot_ocp, "scaled_solve", _nan_solve)
+    res = plan(paper_task(), "optimal", robot="panda")
+    assert not res.ok and res.status is Status.FAILED and res.trajectory is None
+    assert "robot-level solver failed" in res.message
+    assert cli.main(["plan", "--robot", "panda"]) == 3
+    assert "no feasible plan (failed)" in capsys.readouterr().err
 
 
 @pytest.mark.parametrize("method", ["scurve", "paper", "optimal"])

@@ -10,7 +10,7 @@ Typical use::
 
 from .api import METHODS, plan
 from .check import CheckReport, check_csv, check_samples
-from .errors import Infeasible, InvalidInput, ToptrayError
+from .errors import Infeasible, InvalidInput, SolverFailed, ToptrayError
 from .model import Cylinder, Limits, Task, paper_task
 from .result import PlanResult, Status
 from .trajectory import Samples, Trajectory
@@ -24,6 +24,7 @@ __all__ = [
     "Limits",
     "PlanResult",
     "Samples",
+    "SolverFailed",
     "Status",
     "Task",
     "ToptrayError",

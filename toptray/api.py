@@ -8,7 +8,7 @@ import time
 import numpy as np
 
 from .check import check_samples
-from .errors import Infeasible, InvalidInput
+from .errors import Infeasible, InvalidInput, SolverFailed
 from .model import Task
 from .planners.optimal import plan_optimal
 from .planners.paper import plan_paper
@@ -39,6 +39,13 @@ def _check_options(planner, options: dict, what: str) -> None:
         raise InvalidInput(f"unknown option(s) {', '.join(unknown)} for {what}")
 
 
+def _no_plan(method: str, exc: Infeasible, t0: float) -> PlanResult:
+    """The result of a planner that raised: FAILED without a trajectory when the solver gave no
+    usable iterate (:class:`SolverFailed`, no claim about the task), else INFEASIBLE."""
+    status = Status.FAILED if isinstance(exc, SolverFailed) else Status.INFEASIBLE
+    return PlanResult(method, status, None, time.perf_counter() - t0, str(exc))
+
+
 def _plan_robot(task: Task, method: str, options: dict) -> PlanResult:
     """A robot-level plan (``robot`` given): the joint-space optimum, judged by the Cartesian
     check (R kept within LINE_TOL of the line) and the joint check from the joint samples."""
@@ -54,7 +61,7 @@ def _plan_robot(task: Task, method: str, options: dict) -> PlanResult:
         with np.errstate(all="ignore"):
             traj, info = plan_robot(task, **options)
     except Infeasible as exc:
-        return PlanResult(method, Status.INFEASIBLE, None, time.perf_counter() - t0, str(exc))
+        return _no_plan(method, exc, t0)
     solve_time = time.perf_counter() - t0
     rtask = task.replace(start=np.array(info["start"]))
     smp = traj.sample_1khz()
@@ -82,8 +89,9 @@ def plan(task: Task, method: str = "optimal", **options) -> PlanResult:
     start_q, tray_offset, N, interior, solver, warm_start, tilt).
     Returns a :class:`~toptray.result.PlanResult` in every case: OPTIMAL (optimizer converged)
     or FEASIBLE (analytic plan, or an optimizer iterate that is not optimal) with a trajectory
-    that passed :func:`toptray.check.check_samples`; INFEASIBLE with the reason; FAILED when a
-    plan was made but did not pass the check. Raises :class:`~toptray.errors.InvalidInput` for
+    that passed :func:`toptray.check.check_samples`; INFEASIBLE with the reason (no plan exists,
+    or the line is out of the robot's reach); FAILED when a plan was made but did not pass the
+    check, or when the solver gave no usable iterate (no trajectory; no claim about the task). Raises :class:`~toptray.errors.InvalidInput` for
     an unknown method or option.
     """
     if method not in PLANNERS:
@@ -97,7 +105,7 @@ def plan(task: Task, method: str = "optimal", **options) -> PlanResult:
         with np.errstate(all="ignore"):
             traj, info = PLANNERS[method](task, **options)
     except Infeasible as exc:
-        return PlanResult(method, Status.INFEASIBLE, None, time.perf_counter() - t0, str(exc))
+        return _no_plan(method, exc, t0)
     solve_time = time.perf_counter() - t0
     report = check_samples(traj.sample_1khz(), task)
     optimizer = "optimal" in info

@@ -1,4 +1,4 @@
-"""Typed errors. The CLI maps InvalidInput to exit code 2 and Infeasible to exit code 3."""
+"""Typed errors. The CLI maps InvalidInput to exit code 2 and Infeasible (with SolverFailed) to exit code 3."""
 
 
 class ToptrayError(Exception):
@@ -11,3 +11,9 @@ class InvalidInput(ToptrayError, ValueError):
 
 class Infeasible(ToptrayError):
     """No plan exists for the task, or none was found that passes the check (says why)."""
+
+
+class SolverFailed(Infeasible):
+    """The optimizer returned no usable iterate (a crash, a deadline, non-finite values): no
+    plan, and no claim that none exists. A subclass of :class:`Infeasible`, so exit code 3 as
+    well; :func:`toptray.plan` reports it as FAILED, not INFEASIBLE."""

@@ -56,7 +56,7 @@ from dataclasses import replace
 import numpy as np
 
 from ..check import check_samples, excess_ratios
-from ..errors import Infeasible, InvalidInput
+from ..errors import Infeasible, InvalidInput, SolverFailed
 from ..model import Task
 from ..ocp import ACCEPTABLE_STATUS, ATTEMPTS, NX, MotionScales, get_ocp
 from ..piecewise import JerkSegments
@@ -493,7 +493,7 @@ def _plan_on_mesh(task: Task, N: int, interior: int, solver: str, warm_start: st
         "max_roll_deg": float(np.degrees(np.max(np.abs(sol.X[:, 6])))) if sol is not None else None,
     }
     if traj is None:
-        raise Infeasible(f"the solver failed ({info['return_status']}) without a usable iterate")
+        raise SolverFailed(f"the solver failed ({info['return_status']}) without a usable iterate")
     limit = f"{time_limit:g} s time limit" if budget.out_of_time else f"budget of {iteration_budget} iterations"
     slower = warm_start != "cold" and traj.duration > bar * (1 + NEVER_SLOWER_TOL)
     if slower and info["optimal"]:

@@ -37,7 +37,7 @@ from dataclasses import replace
 import numpy as np
 
 from ..check import check_samples, excess_ratios
-from ..errors import Infeasible, InvalidInput
+from ..errors import Infeasible, InvalidInput, SolverFailed
 from ..model import Task
 from ..robot.compiled import CompileError
 from ..robot.ik import joint_limit_margin, solve_ik, solve_ik_pose, tray_pose
@@ -433,5 +433,5 @@ def plan_robot(task: Task, *, robot="panda", start_q=None, tray_offset: float = 
                                                                    "angular_acceleration", "angular_jerk")},
     }
     if traj is None:
-        raise Infeasible(f"the robot-level solver failed ({info['return_status']}) without a usable iterate")
+        raise SolverFailed(f"the robot-level solver failed ({info['return_status']}) without a usable iterate")
     return traj, info
