@@ -41,7 +41,27 @@ def test_fatrop_past_its_deadline_is_a_loud_failure(monkeypatch, capsys, tmp_pat
     res = plan(paper_task(), "optimal", solver="fatrop")
     assert not res.ok and res.trajectory is None and res.status is Status.FAILED
     assert "deadline exceeded" in res.message
+    assert {r["status"] for r in res.info["rounds"]} == {"deadline exceeded"}
     out = tmp_path / "never.csv"
     assert cli.main(["plan", "--solver", "fatrop", "--out", str(out)]) == 3
     assert not out.exists()
     assert "deadline exceeded" in capsys.readouterr().err
+
+
+def test_a_fatrop_solve_is_stopped_at_the_plans_time_limit(monkeypatch):
+    """--time-limit bounds a running fatrop solve too (not only the start of the next one): every
+    fatrop call gets at most the time left of the plan's limit as its deadline, never the
+    60 s default."""
+    import toptray.ocp as ocp
+
+    given, real = [], ocp.call_with_deadline
+
+    def recording(fn, seconds):
+        given.append(seconds)
+        return real(fn, seconds)
+
+    monkeypatch.setattr(ocp, "call_with_deadline", recording)
+    limit = 5.0
+    plan(paper_task(), "optimal", solver="fatrop", time_limit=limit)
+    assert given and all(ocp.MIN_FATROP_DEADLINE <= s <= limit for s in given)
+    assert ocp.fatrop_deadline(1e3) == ocp.FATROP_DEADLINE and ocp.fatrop_deadline(-1.0) == ocp.MIN_FATROP_DEADLINE

@@ -38,6 +38,7 @@ def test_nan_from_the_nlp_is_a_failed_plan(monkeypatch, capsys, tmp_path):
     # (the paper's experiment has verified plans)
     assert not res.ok and res.status is Status.FAILED and res.trajectory is None
     assert "solver failed" in res.message
+    assert res.info["rounds"]  # the solves made (here claiming success), for a user to inspect
     out = tmp_path / "p.csv"
     assert cli.main(["plan", "--out", str(out)]) == 3
     assert not out.exists() and os.listdir(tmp_path) == []
@@ -54,6 +55,7 @@ def test_nan_from_the_robot_nlp_is_a_failed_plan_not_an_unreachable_line(monkeyp
     res = plan(paper_task(), "optimal", robot="panda")
     assert not res.ok and res.status is Status.FAILED and res.trajectory is None
     assert "robot-level solver failed" in res.message
+    assert res.info["rounds"]
     assert cli.main(["plan", "--robot", "panda"]) == 3
     assert "no feasible plan (failed)" in capsys.readouterr().err
 

@@ -43,7 +43,7 @@ def _no_plan(method: str, exc: Infeasible, t0: float) -> PlanResult:
     """The result of a planner that raised: FAILED without a trajectory when the solver gave no
     usable iterate (:class:`SolverFailed`, no claim about the task), else INFEASIBLE."""
     status = Status.FAILED if isinstance(exc, SolverFailed) else Status.INFEASIBLE
-    return PlanResult(method, status, None, time.perf_counter() - t0, str(exc))
+    return PlanResult(method, status, None, time.perf_counter() - t0, str(exc), getattr(exc, "info", {}))
 
 
 def _plan_robot(task: Task, method: str, options: dict) -> PlanResult:

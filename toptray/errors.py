@@ -16,4 +16,9 @@ class Infeasible(ToptrayError):
 class SolverFailed(Infeasible):
     """The optimizer returned no usable iterate (a crash, a deadline, non-finite values): no
     plan, and no claim that none exists. A subclass of :class:`Infeasible`, so exit code 3 as
-    well; :func:`toptray.plan` reports it as FAILED, not INFEASIBLE."""
+    well; :func:`toptray.plan` reports it as FAILED, not INFEASIBLE, with the planner's
+    ``info`` (its solves, statuses and iterations)."""
+
+    def __init__(self, message: str, info: dict | None = None):
+        super().__init__(message)
+        self.info = info or {}

@@ -292,6 +292,16 @@ def solver_variant(name: str, nlp: dict, opts: dict, extra: dict):
 #: healthy solves of the tray-level NLP took at most 7.3 s (N = 6, 2500 iterations); fatrop
 #: can stall inside an iteration, where its own max_iter never triggers.
 FATROP_DEADLINE = 60.0
+#: the shortest deadline given to a fatrop solve [s], however little of the time limit is left:
+#: the forked child needs a few milliseconds before fatrop's first iteration
+MIN_FATROP_DEADLINE = 0.1
+
+
+def fatrop_deadline(time_left: float) -> float:
+    """Deadline [s] of one fatrop solve with ``time_left`` seconds of the plan's time limit."""
+    return max(MIN_FATROP_DEADLINE, min(FATROP_DEADLINE, time_left))
+
+
 #: IPOPT's own wall-time cap of one solve [s] (checked between its iterations): the slowest
 #: healthy tray-level solve measured took 8.8 s (N = 30, cold, 335 iterations).
 SOLVE_WALL_TIME = 60.0
@@ -657,18 +667,21 @@ class TrayOCP:
             self._attempt_solvers[attempt] = solver_variant(name, self._nlp, self._opts, ATTEMPTS[attempt])
         return self._attempt_solvers[attempt]
 
-    def solve(self, params, lbx, ubx, w0, lam_x0=None, lam_g0=None, attempt: str = "quasi-newton") -> RawSolution:
+    def solve(self, params, lbx, ubx, w0, lam_x0=None, lam_g0=None, attempt: str = "quasi-newton",
+              time_left: float = np.inf) -> RawSolution:
         """Solve from the physical-unit guess ``w0`` within the physical bounds. Multipliers,
         if given (those of a previous solve of this OCP, in its scaled variables), select the
         primal-dual warm start of :attr:`warm_solver` (exact Hessian); otherwise ``attempt``
-        (one of :data:`ATTEMPTS`) the solver of :meth:`attempt_solver`."""
+        (one of :data:`ATTEMPTS`) the solver of :meth:`attempt_solver`. ``time_left`` [s]: what
+        is left of the plan's time limit; a fatrop solve is stopped at it (or at
+        :data:`FATROP_DEADLINE`, whichever comes first)."""
         lbg, ubg = self.constraint_bounds()
         sc = self.scale_vector(params)
         warm = lam_x0 is not None and lam_g0 is not None
         solver = self.warm_solver if warm else self.attempt_solver(attempt)
         w, g, lam_x, lam_g, f, stats, wall = scaled_solve(solver, w0, lbx, ubx, sc, params,
                                                        lbg, ubg, (lam_x0, lam_g0) if warm else None,
-                                                       FATROP_DEADLINE if self.solver_name == "fatrop" else None)
+                                                       fatrop_deadline(time_left) if self.solver_name == "fatrop" else None)
         X, U = w[self._xi], w[self._ui]
         path = g[self._path_rows].reshape(self.K, self.interior + 1, NPATH)
         residuals = {"dynamics_scaled": float(np.max(np.abs(g[self._gap_rows])))}

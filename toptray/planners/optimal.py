@@ -93,8 +93,9 @@ MAX_ROUNDS = 5
 #: such lines; with no tolerance the other starts and the mesh twice as fine did not reach the
 #: bar either). 1e-3 is half of the issue's 0.2 % bar for the level-tray optimum.
 NEVER_SLOWER_TOL = 1e-3
-#: Wall-clock budget of one plan [s]: no new solve (tightening round or start) begins after it;
-#: each IPOPT solve is also capped at :data:`toptray.ocp.SOLVE_WALL_TIME`. Healthy plans of the
+#: Wall-clock budget of one plan [s]: no new solve (tightening round or start) begins after it,
+#: a fatrop solve is stopped at it (:func:`toptray.ocp.fatrop_deadline`); each IPOPT solve is
+#: also capped at :data:`toptray.ocp.SOLVE_WALL_TIME`. Healthy plans of the
 #: regression lines take 0.5-3 s; the property suite found very slender objects on long lines
 #: (accelerations of 0.05 m/s^2) where the multi-start took about 90 s.
 TIME_LIMIT = 60.0
@@ -147,6 +148,11 @@ class Budget:
 
     def spend(self, iterations: int) -> None:
         self.iterations_left -= max(iterations, 0)
+
+    @property
+    def time_left(self) -> float:
+        """Seconds until the deadline (negative once past it)."""
+        return self.deadline - time.monotonic()
 
     @property
     def out_of_time(self) -> bool:
@@ -271,7 +277,8 @@ def _solve_from(task, ocp, start_name, ref_traj, ref_info, tilt, roll, max_round
         params = ocp.params(task, margin, limits, h_ref, scale)
         lbx, ubx = ocp.bounds(task, limits, tilt=tilt, roll=roll, ramp_max=ramp_max)
         def solve(attempt, multipliers=(None, None), guess=None, label=None):
-            sol = ocp.solve(params, lbx, ubx, w0 if guess is None else guess, *multipliers, attempt=attempt)
+            sol = ocp.solve(params, lbx, ubx, w0 if guess is None else guess, *multipliers, attempt=attempt,
+                            time_left=budget.time_left)
             budget.spend(sol.iterations)
             extra = {}
             warm = multipliers[0] is not None
@@ -493,7 +500,7 @@ def _plan_on_mesh(task: Task, N: int, interior: int, solver: str, warm_start: st
         "max_roll_deg": float(np.degrees(np.max(np.abs(sol.X[:, 6])))) if sol is not None else None,
     }
     if traj is None:
-        raise SolverFailed(f"the solver failed ({info['return_status']}) without a usable iterate")
+        raise SolverFailed(f"the solver failed ({info['return_status']}) without a usable iterate", info)
     limit = f"{time_limit:g} s time limit" if budget.out_of_time else f"budget of {iteration_budget} iterations"
     slower = warm_start != "cold" and traj.duration > bar * (1 + NEVER_SLOWER_TOL)
     if slower and info["optimal"]:

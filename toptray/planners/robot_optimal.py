@@ -433,5 +433,5 @@ def plan_robot(task: Task, *, robot="panda", start_q=None, tray_offset: float = 
                                                                    "angular_acceleration", "angular_jerk")},
     }
     if traj is None:
-        raise SolverFailed(f"the robot-level solver failed ({info['return_status']}) without a usable iterate")
+        raise SolverFailed(f"the robot-level solver failed ({info['return_status']}) without a usable iterate", info)
     return traj, info
