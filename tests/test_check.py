@@ -57,6 +57,7 @@ def test_csv_finite_differences_reproduce_the_analytic_samples(tmp_path):
     res.trajectory.to_csv(path)
     fd = samples_from_csv(path)
     an = res.trajectory.sample_1khz()
+    # positions are written with 15 significant digits (values below 1 m): round-off only
     np.testing.assert_allclose(fd.position, an.position, atol=1e-12)
     # central differences of a piecewise cubic at 1 ms: error <= j dt^2 / 6 ~ 1e-3 m/s
     assert np.max(np.abs(fd.velocity - an.velocity)) < 2e-3

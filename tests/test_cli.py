@@ -38,15 +38,17 @@ def test_plan_json_and_csv(method, delta, tmp_path, capsys):
     obj = json.loads(out)
     assert JSON_KEYS <= obj.keys()
     assert obj["method"] == method
-    assert obj["max_cop_ratio"] <= 1 + 1e-6
+    assert obj["max_cop_ratio"] <= 1 + 1e-6  # the analytic plans' bound (test_planners.ANALYTIC_COP_TOL)
     data = np.loadtxt(out_csv, delimiter=",", skiprows=1)
     header = out_csv.read_text().splitlines()[0].split(",")
     assert header[:8] == ["t", "x", "y", "z", "qw", "qx", "qy", "qz"]
     t = data[:, 0]
     assert t[0] == 0 and t[-1] == obj["duration"]
+    # times k ms written to 17 digits, positions to 15 (the last sample measured within 4e-16
+    # of the target): round-off only
     np.testing.assert_allclose(np.diff(t)[:-1], 1e-3, rtol=1e-9)
     np.testing.assert_allclose(data[0, 1:4], [0.1, -0.2, 0.3], atol=1e-12)
-    np.testing.assert_allclose(data[-1, 1:4], np.add([0.1, -0.2, 0.3], delta), atol=1e-9)
+    np.testing.assert_allclose(data[-1, 1:4], np.add([0.1, -0.2, 0.3], delta), atol=1e-12)
     task = Task(np.array(delta), Cylinder(0.008, 0.2), start=np.array([0.1, -0.2, 0.3]))
     assert check_csv(out_csv, task).passed
 
@@ -58,6 +60,8 @@ def test_optimal_json_and_csv(delta, tmp_path, capsys):
     assert code == 0, err
     obj = json.loads(out)
     assert JSON_KEYS <= obj.keys() and obj["status"] == "optimal"
+    # the planner's own acceptance (optimal.TIGHTEN_TARGET): a plan above it is tightened and
+    # re-solved (these lines measured 0.99971, 0.99971 and 0 on the vertical line)
     assert obj["max_cop_ratio"] <= 1 + 1e-6
     assert {"iterations", "n_variables", "return_status", "nlp_residuals"} <= obj["info"].keys()
     assert check_csv(out_csv, Task(np.array(delta), Cylinder(0.008, 0.2))).passed

@@ -383,6 +383,8 @@ def test_a_stalled_quasi_newton_try_is_finished_by_the_exact_hessian(monkeypatch
     assert polish["attempt"] == opt_mod.STALL_POLISH and polish["hessian"] == "exact"
     assert polish["status"] == "Solve_Succeeded" and polish["success"]
     monkeypatch.undo()
+    # the same local optimum as the default solve, to the NLP's tolerance (1e-9) and the jerk
+    # regularization's O(REG) = 1e-9 relative shift: 1e-6 leaves room, another optimum differs by 1e-4 or more
     assert res.duration == pytest.approx(plan(paper_task(), "optimal").duration, rel=1e-6)
 
 
@@ -432,6 +434,7 @@ def test_a_mesh_too_coarse_for_the_analytic_plan_is_refined():
     assert res.status is Status.OPTIMAL, res.message
     assert res.duration < bar and res.check.passed
     assert res.info["mesh_refined"]["from_N"] == 15 and res.info["mesh_refined"]["to_N"] == 30
+    # the same plan made again (deterministic): round-off only
     assert res.info["mesh_refined"]["from_duration"] == pytest.approx(pinned.duration, rel=1e-12)
     assert res.info["mesh_intervals"] == get_ocp(30).K
     # every solve of both meshes is listed, each with its mesh; the iterations add up

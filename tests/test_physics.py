@@ -70,6 +70,9 @@ def test_matches_the_independent_world_frame_newton_euler():
     np.testing.assert_allclose(fn, ref["normal_force"], rtol=1e-12, atol=1e-12)
     cop_tray = np.column_stack(st.cop())
     cop_world = np.einsum("nij,nj->ni", R[:, :, :2], cop_tray)
+    # the CoP is a moment divided by the normal force, which these random states bring down to
+    # 5 mN (|CoP| up to 50 m): measured 6e-14 relative; 1e-9 leaves room for other BLAS builds,
+    # a wrong lever arm or sign is off by O(1) relative
     np.testing.assert_allclose(cop_world, ref["cop"], rtol=1e-9, atol=1e-12)
     ft = m * np.hypot(st.force[0], st.force[1])
     np.testing.assert_allclose(ft, np.linalg.norm(ref["tangential_force"], axis=1), rtol=1e-12, atol=1e-12)
@@ -101,7 +104,8 @@ def test_planar_case_reduces_to_eq2_with_alpha_against_the_lean(seed):
             continue
         sx, sy = st.cop()
         assert sy == pytest.approx(0.0, abs=1e-12)
-        # exactly on the rear edge: s = -r along the tray's forward axis
+        # exactly on the rear edge: s = -r along the tray's forward axis (Eq. 2 solved for a and
+        # fed back: round-off of that division only)
         assert sx == pytest.approx(-PAPER_BODY.radius, rel=1e-9)
 
 

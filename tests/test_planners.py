@@ -31,6 +31,8 @@ def test_plans_pass_the_check_on_every_line(method, any_line, tmp_path):
     res.trajectory.to_csv(path)
     rep = check_csv(path, task)
     assert rep.passed, rep.violations
+    # the CSV check differentiates 1 ms poses (measured within 1e-4 of the analytic samples'
+    # ratio on these lines); 1e-3 is the 1 kHz acceptance tolerance
     assert rep.metrics["max_cop_ratio"] == pytest.approx(m["max_cop_ratio"], abs=1e-3)
 
 
@@ -85,7 +87,7 @@ def test_vertical_line_is_bounded_by_lift_only():
     task = Task(np.array([0, 0, 0.4]), Cylinder(0.008, 0.2), Limits(acceleration=30.0))
     res = plan(task, "scurve")
     assert res.info["decel_limit"] == pytest.approx((1 - task.min_normal_fraction) * GRAVITY, rel=1e-12)
-    assert res.info["accel_limit"] == pytest.approx(30.0)
+    assert res.info["accel_limit"] == pytest.approx(30.0, rel=1e-12)  # the limit itself, passed through
 
 
 def test_margin_makes_plans_slower_and_keeps_the_cop_inside():

@@ -237,7 +237,10 @@ MIRROR = np.diag([1.0, -1.0, 1.0])  # reflection in the x-z plane
 @given(task=moderate_tasks)
 def test_mirror_image_task_gives_mirror_image_plan(task, method):
     """Reflecting the line in a vertical plane reflects the plan: same duration, positions
-    p' = M p and tray normals n' = M n at every 1 kHz sample (to 1e-9 m / 1e-9)."""
+    p' = M p and tray normals n' = M n at every 1 kHz sample (to 1e-9 m / 1e-9). Both tasks are
+    the same canonical NLP (a cylinder's contact does not depend on the line's heading), so only
+    the round-off of the frame rotation (~1e-15) separates the plans; 1e-9 leaves room for a
+    solve that differs in the last bits of its input, far below any wrong sign or axis (O(1))."""
     a = judged(task, method)
     b = judged(task.replace(delta=MIRROR @ task.delta), method)
     assert a.ok == b.ok

@@ -29,7 +29,8 @@ def test_model_has_the_arm_the_tray_frame_and_the_payload(robot):
     assert np.array_equal(m.effortLimit, PANDA_LIMITS.torque)
     bare = load_panda(Cylinder(0.008, 0.2, mass=1e-12), tray_mass=1e-12)
     added = m.inertias[7].mass - bare.model.inertias[7].mass
-    assert added == pytest.approx(robot.body.mass + 0.3, rel=1e-9)  # object + default tray plate
+    # object + default tray plate; rel 1e-9 covers the 1e-12 kg stand-ins of the bare model
+    assert added == pytest.approx(robot.body.mass + 0.3, rel=1e-9)
     # the tray frame sits tray_offset above the flange along the flange axis
     data = m.createData()
     q = pin.randomConfiguration(m)
@@ -147,6 +148,7 @@ def test_ik_reaches_a_pose_and_reports_an_unreachable_one(robot):
     p0, _ = tray_pose(robot, q0)
     q, err = solve_ik(robot, p0 + [0.05, 0.02, -0.03], (0, 0, 1), q0)
     p, R = tray_pose(robot, q)
+    # the IK stops below an error of 1e-11 (position and normal): 1e-9 m and 1e-12 hold with room
     assert np.allclose(p, p0 + [0.05, 0.02, -0.03], atol=1e-9) and R[2, 2] > 1 - 1e-12
     with pytest.raises(Infeasible, match="not reachable"):
         solve_ik(robot, [2.0, 0.0, 0.5], (0, 0, 1), q0)
@@ -204,6 +206,7 @@ def test_joint_check_finds_a_velocity_and_a_torque_violation(robot):
     q[:, 0] += 1.2 * PANDA_LIMITS.velocity[0] * t
     rep = check_joint_samples(robot, t, q)
     assert not rep.passed and any("joint 1 velocity" in v for v in rep.violations)
+    # a difference of exact linear samples over 1 ms steps: round-off only
     assert rep.metrics["max_joint_velocity_ratio"][0] == pytest.approx(1.2, rel=1e-9)
     # at rest the torques are the gravity torques (numeric pinocchio), far below the limits here
     rest = check_joint_samples(robot, t, np.tile(q0, (t.size, 1)))

@@ -50,6 +50,7 @@ def test_paper_experiment_robot_plan_passes_both_checks_and_is_not_faster(tmp_pa
     for i in (0, len(cols["t"]) // 2, len(cols["t"]) - 1):
         q = np.array([cols[f"q{j}"][i] for j in range(1, 8)])
         pin.framesForwardKinematics(rob.model, data, q)
+        # the Cartesian columns are the forward kinematics of the q columns (15 digits): round-off only
         assert np.allclose(data.oMf[rob.tray_frame].translation, [cols["x"][i], cols["y"][i], cols["z"][i]], atol=1e-12)
     assert np.allclose([cols[f"q{j}"][0] for j in range(1, 8)], info["start_q"], atol=1e-14)
     # the file passes the independent CSV check with the joint columns
@@ -164,6 +165,8 @@ def test_exact_torque_rates_equal_differences_of_numeric_rnea():
         return pin.rnea(rob.model, data, state(t, 0), state(t, 1), state(t, 2))
 
     fd = np.array([(tau(t + dt) - tau(t - dt)) / (2 * dt) for t in ts])
+    # central differences, dt = 1e-6 s: truncation dt^2 |d3 tau/dt3| / 6 and round-off eps |tau| / dt,
+    # both below 1e-9 of the rates' scale; a missing term (M(q) j, the Coriolis rate) is O(1)
     np.testing.assert_allclose(exact, fd, rtol=1e-6, atol=1e-6 * np.max(np.abs(fd)))
 
 

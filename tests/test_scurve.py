@@ -56,7 +56,7 @@ def test_triangular_closed_form():
     """Short move, limits never reached: v = (p sqrt(j)/2)^(2/3), T = 4 (p / (2 j))^(1/3)."""
     p, j = 1e-3, 100.0
     prof = rest_to_rest(p, 10.0, 100.0, 100.0, j)
-    assert prof.duration == pytest.approx(4 * (p / (2 * j)) ** (1 / 3), rel=1e-13)
+    assert prof.duration == pytest.approx(4 * (p / (2 * j)) ** (1 / 3), rel=1e-13)  # closed form: round-off
 
 
 def test_batch_matches_scalar():
@@ -65,6 +65,8 @@ def test_batch_matches_scalar():
     d, jk = symmetric_rest_to_rest_batch(p, 2.6, a, 6000.0)
     for i in range(40):
         prof = rest_to_rest(p[i], 2.6, a[i], a[i], 6000.0)
+        # the same closed forms evaluated vectorised: round-off, amplified by the cube roots and
+        # square roots of short moves; a different branch of the case analysis is off by O(1)
         np.testing.assert_allclose(d[i], prof.durations, rtol=1e-10, atol=1e-15)
         np.testing.assert_array_equal(jk[i], prof.jerks)
 

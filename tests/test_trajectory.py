@@ -31,8 +31,10 @@ def test_angular_velocity_acceleration_and_jerk_match_finite_differences():
     omega_fd = np.column_stack([W[:, 2, 1], W[:, 0, 2], W[:, 1, 0]])
     # central difference error O(h^2 |omega'''|) ~ 1e-8; 1e-6 leaves room for rounding / h
     np.testing.assert_allclose(s0.omega, omega_fd, atol=1e-6)
-    np.testing.assert_allclose(s0.alpha, (sp.omega - sm.omega) / (2 * h), atol=1e-5)
-    np.testing.assert_allclose(s0.angular_jerk, (sp.alpha - sm.alpha) / (2 * h), atol=1e-3)
+    # measured 8e-9 and 6e-8 (|alpha| up to 8 rad/s^2, |d alpha/dt| up to 66 rad/s^3): 100x
+    # that; a wrong or missing term (omega x omega', a sign) is of the order of the values
+    np.testing.assert_allclose(s0.alpha, (sp.omega - sm.omega) / (2 * h), atol=1e-6)
+    np.testing.assert_allclose(s0.angular_jerk, (sp.alpha - sm.alpha) / (2 * h), atol=1e-5)
     # quaternion and matrix agree
     w, x, y, z = s0.quaternion.T
     np.testing.assert_allclose(s0.rotation[:, 0, 1], 2 * (x * y - w * z), atol=1e-14)
@@ -43,6 +45,7 @@ def test_angular_velocity_acceleration_and_jerk_match_finite_differences():
 def test_sample_times_are_1ms_apart_and_end_at_the_duration(duration):
     t = sample_times(duration)
     assert t[0] == 0.0 and t[-1] == duration
+    # k ms in double precision: differences exact to ~1e-13 relative; a drifting or wrong step is off by O(1)
     np.testing.assert_allclose(np.diff(t)[:-1], 1e-3, rtol=1e-9)
     assert 0 < t[-1] - t[-2] <= 1e-3 + 1e-12
 
@@ -57,5 +60,5 @@ def test_csv_header_and_rows(tmp_path):
     assert lines[0].split(",") == CSV_COLUMNS
     data = np.loadtxt(path, delimiter=",", skiprows=1)
     assert float(lines[-1].split(",")[0]) == traj.duration
-    np.testing.assert_allclose(data[0, 1:4], [1, 2, 3])
+    np.testing.assert_allclose(data[0, 1:4], [1, 2, 3], atol=1e-15)  # the start, written exactly
     assert len(list(tmp_path.iterdir())) == 1  # no temporary file left behind
