@@ -91,8 +91,8 @@ def plan(task: Task, method: str = "optimal", **options) -> PlanResult:
     or FEASIBLE (analytic plan, or an optimizer iterate that is not optimal) with a trajectory
     that passed :func:`toptray.check.check_samples`; INFEASIBLE with the reason (no plan exists,
     or the line is out of the robot's reach); FAILED when a plan was made but did not pass the
-    check, or when the solver gave no usable iterate (no trajectory; no claim about the task). Raises :class:`~toptray.errors.InvalidInput` for
-    an unknown method or option.
+    check, or when the solver gave no usable iterate (no trajectory; no claim about the task).
+    Raises :class:`~toptray.errors.InvalidInput` for an unknown method or option.
     """
     if method not in PLANNERS:
         raise InvalidInput(f"unknown method {method!r} (choose from {', '.join(PLANNERS)})")
