@@ -344,6 +344,8 @@ def test_a_failed_try_of_a_start_is_followed_by_the_next_solver_in_order(monkeyp
 
     one = {"ipopt.max_iter": 1}
     names = list(ocp_mod.ATTEMPTS)
+    # (a quasi-Newton try at its cap is otherwise polished from its last iterate, see the next test)
+    monkeypatch.setattr(opt_mod, "CAP_STATUS", "not polished in this test")
     monkeypatch.setattr(ocp_mod, "ATTEMPTS", {k: {**v, **one} for k, v in ocp_mod.ATTEMPTS.items()})
     monkeypatch.setattr(ocp_mod, "ROBUST_OPTIONS", {**ocp_mod.ROBUST_OPTIONS, "ipopt.max_iter": 1000})
     monkeypatch.setattr(ocp_mod, "WARM_START_OPTIONS", {**ocp_mod.WARM_START_OPTIONS, "ipopt.max_iter": 1000})
@@ -359,6 +361,47 @@ def test_a_failed_try_of_a_start_is_followed_by_the_next_solver_in_order(monkeyp
     assert tries[-1]["barrier"] == "monotone"
     # the same local optimum as the default solve of the paper's experiment, to the NLP's tolerance
     assert res.duration == pytest.approx(plan(paper_task(), "optimal").duration, rel=1e-6)
+
+
+def test_a_quasi_newton_try_at_its_cap_is_finished_by_the_exact_hessian(monkeypatch):
+    """A quasi-Newton try stopped at its iteration cap (made 10 here) is finished from its last
+    iterate by the exact-Hessian warm start before any other try is made; the plan is optimal
+    and beats the paper plan, as the default one does."""
+    import toptray.ocp as ocp_mod
+    import toptray.planners.optimal as opt_mod
+
+    cap = {"ipopt.max_iter": 10}
+    monkeypatch.setattr(ocp_mod, "ATTEMPTS", {k: ({**v, **cap} if k.startswith("quasi-newton") else v)
+                                             for k, v in ocp_mod.ATTEMPTS.items()})
+    fresh = ocp_mod.TrayOCP(15, 2, "ipopt")
+    monkeypatch.setattr(opt_mod, "get_ocp", lambda *args, **kwargs: fresh)
+    res = plan(paper_task(), "optimal")
+    assert res.status is Status.OPTIMAL, res.message
+    first, polish = res.info["rounds"][:2]
+    assert first["attempt"] == "quasi-newton" and first["status"] == opt_mod.CAP_STATUS and first["iterations"] == 10
+    assert polish["attempt"] == opt_mod.STALL_POLISH and polish["hessian"] == "exact" and polish["success"]
+    assert all(r["attempt"] in (opt_mod.STALL_POLISH, "warm start") for r in res.info["rounds"][1:])
+    assert res.duration < plan(paper_task(), "paper").duration
+
+
+def test_an_optimum_behind_a_paper_plan_that_beats_the_s_curve_is_followed_by_the_s_curve_start():
+    """Found by the release property profile (test_looser_limit_never_slower): from the paper
+    start this 2 mm x 11 mm object's optimum was 0.07 % behind the paper plan (inside
+    NEVER_SLOWER_TOL, so it was returned) and 0.77 % behind the optimum of the same task with
+    a tighter, non-binding angular-velocity limit. The tilted S-curve start is now solved too,
+    and its faster optimum kept."""
+    task = Task(np.array([0.39913929332848935, 0.9560087401638053, -1.4650060232640227]),
+                Cylinder(0.0021495907137353554, 0.011317897240899634, 0.00044359938757775367, 0.9999999999999998),
+                Limits(velocity=1.943449926973344, acceleration=13.0, jerk=35355.582416826845,
+                       angular_velocity=46.02688838086556, angular_acceleration=74.73052468680507,
+                       angular_jerk=19434.499269733442))
+    paper, scurve = plan(task, "paper").duration, plan(task, "scurve").duration
+    assert paper < scurve  # tilting pays
+    res = plan(task, "optimal")
+    assert res.status is Status.OPTIMAL, res.message
+    starts = [(r["start"], r["tilt"]) for r in res.info["rounds"]]
+    assert starts[0] == ("paper", True) and ("scurve", True) in starts
+    assert res.duration < paper
 
 
 def test_a_stalled_quasi_newton_try_is_finished_by_the_exact_hessian(monkeypatch):

@@ -16,7 +16,8 @@ Procedure:
    A limited-memory BFGS try can stall near an optimum, crawling along a flat valley; IPOPT's
    acceptable termination is set to detect that (:data:`toptray.ocp.STALL_ACCEPTABLE`), the
    try is reported as not converged and the point is finished by the exact-Hessian primal-dual
-   warm start (attempt :data:`STALL_POLISH`); should that fail, the next try follows.
+   warm start (attempt :data:`STALL_POLISH`), as is the last iterate of a try stopped at its
+   iteration cap (:data:`CAP_STATUS`); should that fail, the next try follows.
 3. **Check at 1 kHz and tighten.** The contact conditions and the angular and speed limits are
    imposed at the nodes and at interior points of every interval only. The trajectory rebuilt
    from the solution (exact integration of the jerks) is sampled at 1 kHz and judged by
@@ -27,7 +28,8 @@ Procedure:
    re-solved warm from the last solution; at most ``MAX_ROUNDS`` times.
 4. **Never slower than the analytic plans.** The NLP is non-convex. Should the optimum from the
    requested start be slower than the faster of the ``paper`` and ``scurve`` plans (by more than
-   ``NEVER_SLOWER_TOL``), it is solved again from the S-curve with tilting allowed, then without
+   ``NEVER_SLOWER_TOL``; or slower at all than a paper plan that beats the S-curve), it is
+   solved again from the S-curve with tilting allowed, then (beyond the tolerance) without
    tilting (whose optimum is the exact S-curve), and the fastest converged solution is returned
    (``info["rounds"]`` lists every start). If none clears the bar, the whole plan is made
    once more on a mesh twice as fine (``refine``; a coarse mesh can be what keeps the optimum
@@ -135,6 +137,13 @@ EXACT_RAMP_FACTORS = (1.0, 1.5, 2.0, 3.0)
 #: on average (one task 2.2 %, the others within 0.001 %); the paper's experiment at N = 20
 #: 478 -> 154 iterations (3.2 -> 1.0 s)
 STALL_POLISH = "warm start from stall"
+#: IPOPT's status of a try stopped at its iteration cap (QUASI_NEWTON_MAX_ITER for the
+#: quasi-Newton tries). Such a last iterate is polished like a stall (STALL_POLISH) before the
+#: next try from the start: measured on 150 wide random tasks, 24449 -> 20039 iterations, T* the
+#: same on 132, lower on 10 (by up to 1.8 %), higher on 8 (by up to 0.16 %); on 40 random tasks
+#: 6465 -> 5191 iterations; on the 48-task grid the same iterations, NLP time +11 % (exact-Hessian
+#: iterations cost more), T* lower on 3 (up to 0.62 %), higher on 3 (up to 0.07 %)
+CAP_STATUS = "Maximum_Iterations_Exceeded"
 
 
 class Budget:
@@ -289,7 +298,8 @@ def _solve_from(task, ocp, start_name, ref_traj, ref_info, tilt, roll, max_round
                 if attempt == "monotone" and not warm:
                     extra["barrier"] = "monotone"
             # (an acceptable point is never a success, toptray.ocp.converged)
-            stalled = quasi_newton and sol.return_status == ACCEPTABLE_STATUS
+            # (and a try at its iteration cap: its last iterate is finished the same way)
+            stalled = quasi_newton and sol.return_status in (ACCEPTABLE_STATUS, CAP_STATUS)
             rounds.append({"start": start_name, "tilt": tilt, "status": sol.return_status,
                            "success": sol.success, "iterations": sol.iterations,
                            "solve_time": sol.solve_time, "margin": margin, **extra})
@@ -435,16 +445,24 @@ def _plan_on_mesh(task: Task, N: int, interior: int, solver: str, warm_start: st
             timed_out = True
             break
         # converged within the tolerance above the bar: only the level-tray start from the exact
-        # S-curve (EXACT_START) can still give a faster plan, cheaply and surely
+        # S-curve (EXACT_START) can still give a faster plan, cheaply and surely. Except where the
+        # bar is the paper plan and the optimum is slower than it: there tilting pays, and an
+        # optimum behind the paper plan is a poor local one, not the discretisation scatter of
+        # near-vertical lines (whose bar is the S-curve), so the tilted S-curve start is solved
+        # too and the faster optimum kept. Found by the release property profile: a 2 mm x 11 mm
+        # object on a 1.8 m line, 0.07 % behind its paper plan from the paper start, 0.55 % ahead
+        # of it from the S-curve start
         within = best is not None and best[0].duration <= bar * (1 + NEVER_SLOWER_TOL)
-        if within and not (level and scurve_plan[0].duration < best[0].duration):
+        second_tilted = (start_name == "scurve" and start_tilt and best is not None
+                         and ref_traj.duration < scurve_plan[0].duration and best[0].duration > bar)
+        if within and not (level and scurve_plan[0].duration < best[0].duration) and not second_tilted:
             continue
         if start_name == "scurve":
             r_traj, r_info = scurve_plan
         else:
             r_traj, r_info = ref_traj, ref_info
         solved = _solve_from(task, ocp, start_name, r_traj, r_info, start_tilt, roll, max_rounds, budget,
-                             exempt=level, exact_only=within)
+                             exempt=level, exact_only=within and not second_tilted)
         if solved is None:  # (its guess is not the S-curve exactly)
             continue
         traj, sol, rounds, margin, limits, unit = solved
