@@ -363,19 +363,26 @@ def test_a_failed_try_of_a_start_is_followed_by_the_next_solver_in_order(monkeyp
     assert res.duration == pytest.approx(plan(paper_task(), "optimal").duration, rel=1e-6)
 
 
+def _paper_plan_with_quasi_newton_options(monkeypatch, extra: dict):
+    """The paper's experiment planned with ``extra`` IPOPT options in the quasi-Newton tries (a
+    fresh NLP, so that the cached one keeps the defaults)."""
+    import toptray.ocp as ocp_mod
+    import toptray.planners.optimal as opt_mod
+
+    monkeypatch.setattr(ocp_mod, "ATTEMPTS", {k: ({**v, **extra} if k.startswith("quasi-newton") else v)
+                                             for k, v in ocp_mod.ATTEMPTS.items()})
+    fresh = ocp_mod.TrayOCP(15, 2, "ipopt")
+    monkeypatch.setattr(opt_mod, "get_ocp", lambda *args, **kwargs: fresh)
+    return plan(paper_task(), "optimal")
+
+
 def test_a_quasi_newton_try_at_its_cap_is_finished_by_the_exact_hessian(monkeypatch):
     """A quasi-Newton try stopped at its iteration cap (made 10 here) is finished from its last
     iterate by the exact-Hessian warm start before any other try is made; the plan is optimal
     and beats the paper plan, as the default one does."""
-    import toptray.ocp as ocp_mod
     import toptray.planners.optimal as opt_mod
 
-    cap = {"ipopt.max_iter": 10}
-    monkeypatch.setattr(ocp_mod, "ATTEMPTS", {k: ({**v, **cap} if k.startswith("quasi-newton") else v)
-                                             for k, v in ocp_mod.ATTEMPTS.items()})
-    fresh = ocp_mod.TrayOCP(15, 2, "ipopt")
-    monkeypatch.setattr(opt_mod, "get_ocp", lambda *args, **kwargs: fresh)
-    res = plan(paper_task(), "optimal")
+    res = _paper_plan_with_quasi_newton_options(monkeypatch, {"ipopt.max_iter": 10})
     assert res.status is Status.OPTIMAL, res.message
     first, polish = res.info["rounds"][:2]
     assert first["attempt"] == "quasi-newton" and first["status"] == opt_mod.CAP_STATUS and first["iterations"] == 10
@@ -409,16 +416,11 @@ def test_a_stalled_quasi_newton_try_is_finished_by_the_exact_hessian(monkeypatch
     by loose acceptable criteria) is reported as not converged and finished from where it
     stopped by the exact-Hessian warm start, which reaches the full tolerance: the plan is the
     same optimum as the default solve of the paper's experiment."""
-    import toptray.ocp as ocp_mod
     import toptray.planners.optimal as opt_mod
 
     loose = {"ipopt.acceptable_tol": 1e-1, "ipopt.acceptable_iter": 1, "ipopt.acceptable_constr_viol_tol": 1e-2,
              "ipopt.acceptable_compl_inf_tol": 1e-2, "ipopt.acceptable_obj_change_tol": 1e20}
-    monkeypatch.setattr(ocp_mod, "ATTEMPTS", {k: ({**v, **loose} if k.startswith("quasi-newton") else v)
-                                             for k, v in ocp_mod.ATTEMPTS.items()})
-    fresh = ocp_mod.TrayOCP(15, 2, "ipopt")
-    monkeypatch.setattr(opt_mod, "get_ocp", lambda *args, **kwargs: fresh)
-    res = plan(paper_task(), "optimal")
+    res = _paper_plan_with_quasi_newton_options(monkeypatch, loose)
     assert res.status is Status.OPTIMAL, res.message
     first, polish = res.info["rounds"][:2]
     assert first["attempt"] == "quasi-newton" and first["status"] == "Solved_To_Acceptable_Level"
