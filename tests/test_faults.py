@@ -160,3 +160,52 @@ def test_iteration_budget_stops_new_solves_and_says_so():
     assert (res.ok and res.check.passed) or (res.status is Status.FAILED and "budget of 1 iterations" in res.message)
     with pytest.raises(InvalidInput, match="iteration budget"):
         plan(paper_task(), "optimal", iteration_budget=0)
+
+
+def test_a_crashed_last_start_keeps_the_earlier_starts_iterate(monkeypatch):
+    """No start converges (every try stopped after one iteration) and the starts after the first
+    crash (NaN): the result is the first start's last iterate, labelled as not optimal, not
+    'no usable iterate'."""
+    import toptray.ocp as ocp_mod
+    import toptray.planners.optimal as opt_mod
+
+    one = {"ipopt.max_iter": 1}
+    monkeypatch.setattr(ocp_mod, "ATTEMPTS", {k: {**v, **one} for k, v in ocp_mod.ATTEMPTS.items()})
+    monkeypatch.setattr(opt_mod, "CAP_STATUS", "not polished in this test")
+    fresh = ocp_mod.TrayOCP(15, 2, "ipopt", tuple(one.items()))
+    monkeypatch.setattr(opt_mod, "get_ocp", lambda *args, **kwargs: fresh)
+    real, calls = ocp_mod.scaled_solve, []
+
+    def first_start_only(*args, **kwargs):
+        calls.append(1)
+        return real(*args, **kwargs) if len(calls) <= len(ocp_mod.ATTEMPTS) else _nan_solve(*args, **kwargs)
+
+    monkeypatch.setattr(ocp_mod, "scaled_solve", first_start_only)
+    res = plan(paper_task(), "optimal")
+    assert res.trajectory is not None and res.status is not Status.OPTIMAL
+    assert "did not converge" in res.message
+    assert {r["start"] for r in res.info["rounds"]} > {"paper"}  # the later starts ran (and crashed)
+
+
+def test_a_crashed_last_robot_start_keeps_the_earlier_starts_iterate(monkeypatch):
+    """The robot NLP: the first start's tries end without converging (the first solve's real
+    iterate, reported as stopped at the cap), every later solve crashes (NaN). The result is
+    that iterate, labelled as not converged, not 'no usable iterate'."""
+    import toptray.robot.ocp as robot_ocp
+
+    real, outputs = robot_ocp.scaled_solve, []
+
+    def not_converged_then_nan(*args, **kwargs):
+        if len(outputs) >= 2:
+            return _nan_solve(*args, **kwargs)
+        out = outputs[0] if outputs else real(*args, **kwargs)
+        outputs.append(out)
+        stats = {**out[5], "success": False, "return_status": "Maximum_Iterations_Exceeded"}
+        return (*out[:5], stats, out[6])
+
+    monkeypatch.setattr(robot_ocp, "scaled_solve", not_converged_then_nan)
+    res = plan(paper_task(), "optimal", robot="panda")
+    assert res.trajectory is not None and res.status is not Status.OPTIMAL
+    assert "did not converge (Maximum_Iterations_Exceeded)" in res.message
+    assert res.info["return_status"] == "Maximum_Iterations_Exceeded" and not res.info["optimal"]
+    assert {r["start"] for r in res.info["rounds"]} == {"paper", "scurve"}

@@ -437,6 +437,7 @@ def _plan_on_mesh(task: Task, N: int, interior: int, solver: str, warm_start: st
         if tilt:
             starts.append(("scurve", False))
     all_rounds, best, timed_out = [], None, False
+    last_usable = None  # the last start's iterate that was finite (shown when no start converges)
     for start_name, start_tilt in starts:
         # the level-tray start (cheap, and its optimum is the exact S-curve) is exempt from the
         # iteration budget, not from the time limit
@@ -493,10 +494,14 @@ def _plan_on_mesh(task: Task, N: int, interior: int, solver: str, warm_start: st
         # re-solve did not confirm does not replace it)
         if ok and (best is None or traj.duration < best[0].duration) and not (within and unconfirmed is not None):
             best = (traj, sol, rounds, margin, limits, unconfirmed)
+        if traj is not None:
+            last_usable = (traj, sol, rounds, margin, limits, None)
         if best is not None and (warm_start == "cold" or best[0].duration <= bar):
             break
-    if best is None:  # no start converged: keep the last iterate for inspection
-        best = (traj, sol, rounds, margin, limits, None)
+    if best is None:
+        # no start converged: keep the last finite iterate for inspection (a later start that
+        # crashed or ran out of time gave none)
+        best = last_usable if last_usable is not None else (traj, sol, rounds, margin, limits, None)
     traj, sol, rounds, margin, limits, unconfirmed = best
     info = {
         "solver": solver,

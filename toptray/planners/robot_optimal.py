@@ -385,7 +385,7 @@ def plan_robot(task: Task, *, robot="panda", start_q=None, tray_offset: float = 
     starts = [warm_start] + ([s for s in ("paper", "scurve") if s != warm_start] if warm_start != "cold" else [])
     passes = [p for p in (tuple(a for a in ROBOT_ATTEMPTS if a not in LAST_RESORT),
                           tuple(a for a in ROBOT_ATTEMPTS if a in LAST_RESORT)) if p]
-    rounds, guesses, out = [], {}, None
+    rounds, guesses, out, usable = [], {}, None, None
     for tries in passes:
         for start in starts:
             if start not in guesses:
@@ -395,10 +395,15 @@ def plan_robot(task: Task, *, robot="panda", start_q=None, tray_offset: float = 
             for r in out["rounds"]:
                 r["start"] = start
             rounds += out["rounds"]
+            if out["traj"] is not None:
+                usable = (out, g)
             if out["first_converged"]:
                 break
         if out["first_converged"]:
             break
+    if out["traj"] is None and usable is not None:
+        # the last start gave no finite iterate (a crash): the last finite one, for inspection
+        out, g = usable
     tray_traj, tray_info, guess_limits = (g[k] for k in ("tray_traj", "tray_info", "guess_limits"))
     traj, sol = out["traj"], out["sol"]
     margin, torque_scale, rate_scale, velocity_scale, pos_margin = (
@@ -409,8 +414,8 @@ def plan_robot(task: Task, *, robot="panda", start_q=None, tray_offset: float = 
         "kinematics_backend": ocp.backend,
         "derivatives": ocp.derivatives,
         "solver": solver,
-        "return_status": rounds[-1]["status"],
-        "optimal": bool(rounds[-1]["success"]),
+        "return_status": out["rounds"][-1]["status"],
+        "optimal": bool(out["rounds"][-1]["success"]),
         "iterations": sum(r["iterations"] for r in rounds),
         "solve_time_nlp": sum(r["solve_time"] for r in rounds),
         "rounds": rounds,
