@@ -141,7 +141,7 @@ STALL_POLISH = "warm start from stall"
 #: quasi-Newton tries). Such a last iterate is polished like a stall (STALL_POLISH) before the
 #: next try from the start: measured on 150 wide random tasks, 24449 -> 20039 iterations, T* the
 #: same on 132, lower on 10 (by up to 1.8 %), higher on 8 (by up to 0.16 %); on 40 random tasks
-#: 6465 -> 5191 iterations; on the 48-task grid the same iterations, NLP time +11 % (exact-Hessian
+#: 6465 -> 5191 iterations; on the 48-task grid the same iterations, NLP time +8 % (exact-Hessian
 #: iterations cost more), T* lower on 3 (up to 0.62 %), higher on 3 (up to 0.07 %)
 CAP_STATUS = "Maximum_Iterations_Exceeded"
 
