@@ -165,7 +165,7 @@ class Budget:
 
     @property
     def out_of_time(self) -> bool:
-        return time.monotonic() > self.deadline
+        return self.time_left < 0
 
     @property
     def spent(self) -> bool:
@@ -463,7 +463,7 @@ def _plan_on_mesh(task: Task, N: int, interior: int, solver: str, warm_start: st
         else:
             r_traj, r_info = ref_traj, ref_info
         solved = _solve_from(task, ocp, start_name, r_traj, r_info, start_tilt, roll, max_rounds, budget,
-                             exempt=level, exact_only=within and not second_tilted)
+                             exempt=level, exact_only=within and level)
         if solved is None:  # (its guess is not the S-curve exactly)
             continue
         traj, sol, rounds, margin, limits, unit = solved
