@@ -39,7 +39,6 @@ CONFLICTS = [
     (["--method", "scurve", "--solver", "fatrop"], ["--solver"]),
     (["--method", "paper", "--warm-start", "cold"], ["--warm-start"]),
     (["--method", "scurve", "--time-limit", "5"], ["--time-limit"]),
-    (["--robot", "panda", "--time-limit", "5"], ["--time-limit"]),
     (["--robot", "panda", "--method", "paper"], ["paper"]),
     (["--robot", "panda", "--method", "scurve"], ["scurve"]),
     (["--robot", "panda", "--start", "0", "0", "0"], ["--start"]),

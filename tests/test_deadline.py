@@ -65,3 +65,27 @@ def test_a_fatrop_solve_is_stopped_at_the_plans_time_limit(monkeypatch):
     plan(paper_task(), "optimal", solver="fatrop", time_limit=limit)
     assert given and all(ocp.MIN_FATROP_DEADLINE <= s <= limit for s in given)
     assert ocp.fatrop_deadline(1e3) == ocp.FATROP_DEADLINE and ocp.fatrop_deadline(-1.0) == ocp.MIN_FATROP_DEADLINE
+
+
+def test_iteration_deadline_stops_ipopt_between_iterations_and_keeps_the_iterate():
+    """IterationDeadline on Rosenbrock's function (minimum (1, 1)): with no deadline IPOPT
+    converges there; with a deadline already past it stops at iteration 0 with
+    User_Requested_Stop and returns the initial point, not a NaN."""
+    import casadi as ca
+
+    from toptray.deadline import IterationDeadline
+
+    x, p = ca.SX.sym("x", 2), ca.SX.sym("p")
+    stop = IterationDeadline(2, 1, 1)
+    nlp = {"x": x, "p": p, "f": (1 - x[0]) ** 2 + 100 * (x[1] - x[0] ** 2) ** 2, "g": x[0] + x[1] + p}
+    solver = ca.nlpsol("rosenbrock", "ipopt", nlp, {"iteration_callback": stop, "ipopt.print_level": 0,
+                                                    "print_time": False, "ipopt.sb": "yes"})
+    x0 = [-1.2, 1.0]
+    sol = solver(x0=x0, p=0, lbg=-10, ubg=10)
+    assert solver.stats()["success"]
+    assert np.allclose(np.array(sol["x"]).ravel(), [1.0, 1.0], atol=1e-6)  # IPOPT's tol 1e-8 on the KKT error
+    stop.deadline = time.monotonic()
+    sol = solver(x0=x0, p=0, lbg=-10, ubg=10)
+    st = solver.stats()
+    assert st["return_status"] == "User_Requested_Stop" and not st["success"] and st["iter_count"] == 0
+    assert np.array_equal(np.array(sol["x"]).ravel(), x0)

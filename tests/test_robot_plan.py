@@ -372,3 +372,41 @@ def test_robot_plan_restarts_from_the_other_tray_level_start_when_no_try_converg
     starts = [r["start"] for r in res.info["rounds"]]
     assert starts[0] == "paper" and starts[-1] == "scurve" and "scurve" in starts
     assert res.status.value == "optimal" and res.check.passed, res.message
+
+
+def test_robot_time_limit_spent_in_the_warm_start_exit_3_and_nothing_written(tmp_path, capsys):
+    """A time limit that runs out in the tray-level plans of the warm start: the robot NLP is
+    never started, the plan fails saying so (exit 3, one line) and no file is written."""
+    out_csv = tmp_path / "robot.csv"
+    code, out, err = run(["plan", "--robot", "panda", "--time-limit", "0.001", "--out", str(out_csv)], capsys)
+    assert code == 3
+    assert "0.001 s time limit ran out before the robot NLP was solved" in err and err.count("\n") == 1
+    assert not out_csv.exists()
+
+
+def test_robot_time_limit_stops_the_running_solve_and_keeps_its_iterate(monkeypatch):
+    """The clock is made to jump past the limit during the first robot solve (at its third
+    iteration callback): IPOPT stops there (TIME_UP_STATUS, iterations 0-2 done), no other try,
+    start or round begins, and the stopped iterate is returned, judged by the checks and never
+    labelled optimal, with the time limit named."""
+    import time
+
+    from toptray.deadline import IterationDeadline
+    from toptray.result import Status
+    from toptray.robot.ocp import TIME_UP_STATUS
+
+    real_clock, real_eval, skip, calls = time.monotonic, IterationDeadline.eval, [0.0], []
+    monkeypatch.setattr(time, "monotonic", lambda: real_clock() + skip[0])
+
+    def eval_with_a_jump(self, arg):
+        calls.append(1)
+        if len(calls) == 3:
+            skip[0] = 1e6
+        return real_eval(self, arg)
+
+    monkeypatch.setattr(IterationDeadline, "eval", eval_with_a_jump)
+    res = plan(paper_task(), "optimal", robot="panda", time_limit=600.0)
+    rounds = res.info["rounds"]
+    assert len(rounds) == 1 and rounds[0]["status"] == TIME_UP_STATUS and rounds[0]["iterations"] == 2
+    assert res.info["time_limit_reached"] and res.trajectory is not None
+    assert res.status in (Status.FAILED, Status.FEASIBLE) and "600 s time limit ran out" in res.message

@@ -70,14 +70,16 @@ def _plan_robot(task: Task, method: str, options: dict) -> PlanResult:
     report = CheckReport(cart.passed and joints.passed, {**cart.metrics, **joints.metrics}, cart.violations + joints.violations)
     result = PlanResult(method, Status.OPTIMAL, traj, solve_time, "robot plan passed the 1 kHz Cartesian and joint checks", info, report)
     result.samples = smp
+    time_up = f" (the {info['time_limit']:g} s time limit ran out)" if info.get("time_limit_reached") else ""
     if not report.passed:
         why = "plan failed the independent 1 kHz check: " + report.summary()
         if not info["optimal"]:
             why = f"solver did not converge ({info['return_status']}) and its last iterate " + why[5:]
-        result.status, result.message = Status.FAILED, why
+        result.status, result.message = Status.FAILED, why + time_up
     elif not info["optimal"]:
         result.status = Status.FEASIBLE
-        result.message = f"solver did not converge ({info['return_status']}); the plan passes the checks but is NOT optimal"
+        result.message = (f"solver did not converge ({info['return_status']}){time_up}; the plan passes the checks "
+                          "but is NOT optimal")
     return result
 
 
@@ -86,7 +88,7 @@ def plan(task: Task, method: str = "optimal", **options) -> PlanResult:
 
     ``options`` go to the planner (``optimal``: N, interior, solver, warm_start, tilt, roll;
     with ``robot="panda"`` the joint-space plan of :mod:`toptray.planners.robot_optimal`, with
-    start_q, tray_offset, N, interior, solver, warm_start, tilt).
+    start_q, tray_offset, N, interior, solver, warm_start, tilt, time_limit).
     Returns a :class:`~toptray.result.PlanResult` in every case: OPTIMAL (optimizer converged)
     or FEASIBLE (analytic plan, or an optimizer iterate that is not optimal) with a trajectory
     that passed :func:`toptray.check.check_samples`; INFEASIBLE with the reason (no plan exists,

@@ -131,8 +131,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="intervals per acceleration / deceleration phase (default 15, refined to 30 if its optimum is "
                         "slower than an analytic plan; 6 with --robot); a mesh given is never refined")
     g.add_argument("--time-limit", type=float, default=None, metavar="S", dest="time_limit",
-                   help="wall-clock budget of the tray-level plan [s]: no new solve starts after it, and a fatrop "
-                        "solve is stopped at it (default 60)")
+                   help="wall-clock budget of the plan [s]: no new solve starts after it, and a fatrop solve or a "
+                        "robot-level IPOPT solve is stopped at it (default 60; none with --robot)")
     g = pp.add_argument_group("robot (with --method optimal)")
     g.add_argument("--robot", choices=["panda"], default=None,
                    help="plan the joint motion of a Franka Panda holding the tray (exports q1..q7, tau1..tau7 too)")
@@ -288,8 +288,6 @@ def _cmd_plan(args) -> int:
         if args.time_limit is not None:
             if not (math.isfinite(args.time_limit) and args.time_limit > 0):
                 raise InvalidInput(f"--time-limit must be a positive number of seconds, got {args.time_limit}")
-            if args.robot is not None:
-                raise InvalidInput("--time-limit applies to the tray-level plan, not to --robot")
             options["time_limit"] = args.time_limit
         if args.robot is not None:
             options.update(robot=args.robot, start_q=args.start_q)

@@ -8,6 +8,9 @@ pickled result through a pipe; the parent waits at most ``seconds`` and kills it
 A crash of the solver in the child is reported instead of taking the process down.
 
 Where ``os.fork`` is unavailable (Windows) the call runs in-process without a deadline.
+
+IPOPT itself checks a Python callback between its iterations (:class:`IterationDeadline`): a
+solve that keeps iterating is stopped there at a deadline, and its last iterate is kept.
 """
 
 from __future__ import annotations
@@ -17,6 +20,8 @@ import pickle
 import select
 import signal
 import time
+
+import casadi as ca
 
 
 class DeadlineExceeded(RuntimeError):
@@ -70,3 +75,36 @@ def call_with_deadline(fn, seconds: float):
     if kind == "error":
         raise RuntimeError(value)
     return value
+
+
+class IterationDeadline(ca.Callback):
+    """An IPOPT ``iteration_callback`` that stops the solve once ``time.monotonic()`` passes
+    :attr:`deadline` (IPOPT's status ``User_Requested_Stop``, with the last iterate as the
+    solution); the default deadline (``inf``) never stops it. One instance serves every solver
+    of an NLP with ``nx`` variables, ``ng`` constraints and ``np_`` parameters (the sizes of the
+    solver outputs it is called with); measured cost on the robot NLP: within the noise of its
+    20 ms iterations."""
+
+    def __init__(self, nx: int, ng: int, np_: int):
+        ca.Callback.__init__(self)
+        self.deadline = float("inf")
+        self._sizes = {"x": nx, "lam_x": nx, "g": ng, "lam_g": ng, "p": np_, "lam_p": np_, "f": 1}
+        self.construct("iteration_deadline", {})
+
+    def get_n_in(self):
+        return ca.nlpsol_n_out()
+
+    def get_n_out(self):
+        return 1
+
+    def get_name_in(self, i):
+        return ca.nlpsol_out(i)
+
+    def get_name_out(self, i):
+        return "stop"
+
+    def get_sparsity_in(self, i):
+        return ca.Sparsity.dense(self._sizes[ca.nlpsol_out(i)], 1)
+
+    def eval(self, arg):
+        return [1 if time.monotonic() > self.deadline else 0]

@@ -28,10 +28,16 @@ Procedure:
    others have failed from both starts. Every round of ``info["rounds"]`` names its ``start``
    and its ``attempt`` (a try of ROBOT_ATTEMPTS, or ``"warm start"`` for the primal-dual warm
    start of a tightening round).
+6. **Time limit** (``time_limit``, none by default): no solve (tray-level plan of the warm
+   start, robot try, tightening round, start) begins once it has passed, and a running robot
+   solve stops at it between two IPOPT iterations (status
+   :data:`~toptray.robot.ocp.TIME_UP_STATUS`), keeping its last iterate, which the check then
+   judges (never labelled optimal). ``info["time_limit_reached"]`` says whether it ran out.
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import replace
 
 import numpy as np
@@ -44,7 +50,8 @@ from ..robot.ik import joint_limit_margin, solve_ik, solve_ik_pose, tray_pose
 from ..robot.ocp import NJ, ROBOT_ATTEMPTS, get_robot_ocp
 from ..robot.panda import DEFAULT_TRAY_OFFSET, load_panda, ready_configuration
 from ..robot.trajectory import JointTrajectory, torque_rates
-from .optimal import DEFAULT_INTERIOR, MAX_ROUNDS, TIGHTEN_TARGET, plan_optimal, tightened, tightened_margin
+from .optimal import (DEFAULT_INTERIOR, MAX_ROUNDS, TIGHTEN_TARGET, TIME_LIMIT, Budget, plan_optimal, tightened,
+                      tightened_margin)
 
 #: the base centre may leave the line between the points where the OCP holds it on the line;
 #: 0.1 mm is the Panda's pose repeatability (Franka datasheet: +-0.1 mm)
@@ -61,6 +68,17 @@ REACH_POINTS = 41
 START_TILT_TOL = 1e-4
 #: a joint closer than this to a position limit along the line [rad] is reported as blocking
 LIMIT_CLEARANCE = 1e-3
+
+
+#: the shortest time limit handed to a tray-level plan of the warm start [s]: what is left of the
+#: robot plan's limit can fall just below zero between the check and the call
+MIN_TRAY_TIME_LIMIT = 1e-3
+
+
+def _tray_time_limit(budget: Budget) -> float:
+    """Time limit [s] of a tray-level plan inside a robot plan: what is left of the robot
+    plan's, at most the tray-level planner's own default."""
+    return max(MIN_TRAY_TIME_LIMIT, min(TIME_LIMIT, budget.time_left))
 
 
 def _skew(v):
@@ -223,13 +241,14 @@ def joint_ratios(robot, durations, Q, DQ, DDQ, jerk) -> dict:
     }
 
 
-def _reference_for_robot(rob, task, q0, tray_traj, N, n_cruise, interior, solver, warm_start, tilt, rounds: int = 3):
+def _reference_for_robot(rob, task, q0, tray_traj, N, n_cruise, interior, solver, warm_start, tilt, budget: Budget,
+                         rounds: int = 3):
     """Warm start of the robot NLP: the tray-level optimum, re-planned with Cartesian limits
     scaled down by the joint limits' excess along it (velocity limits by the joint-velocity
     excess, acceleration by the acceleration/torque excess, jerk by the jerk/torque-rate
     excess), until the joint limits hold along it or ``rounds`` plans have been evaluated
-    (``rounds`` - 1 re-plans); a start within the joint limits keeps IPOPT out of the far
-    infeasible region."""
+    (``rounds`` - 1 re-plans), none begun once ``budget`` is out of time; a start within the
+    joint limits keeps IPOPT out of the far infeasible region."""
     lim = task.limits
     best = None
     for i in range(rounds):
@@ -237,7 +256,7 @@ def _reference_for_robot(rob, task, q0, tray_traj, N, n_cruise, interior, solver
         states = _warm_start(rob, tray_traj, durations, q0)
         r = joint_ratios(rob, durations, *states)
         best = (durations, layout_ok, states, lim)
-        if max(r.values()) <= 1.0 or i + 1 == rounds:
+        if max(r.values()) <= 1.0 or i + 1 == rounds or budget.out_of_time:
             break  # (no re-plan after the last evaluation: it would never be used)
         sv = max(1.0, r["velocity"]) * 1.02
         sa = max(1.0, r["acceleration"], np.sqrt(r["torque"])) * 1.02
@@ -247,7 +266,7 @@ def _reference_for_robot(rob, task, q0, tray_traj, N, n_cruise, interior, solver
                       jerk=lim.jerk / sj, angular_jerk=lim.angular_jerk / sj)
         try:
             tray_traj, _ = plan_optimal(task.replace(limits=lim), N=N, interior=interior, solver=solver,
-                                        warm_start=warm_start, tilt=tilt, refine=False)
+                                        warm_start=warm_start, tilt=tilt, refine=False, time_limit=_tray_time_limit(budget))
         except Infeasible:
             break
     return best
@@ -260,13 +279,13 @@ def _reference_for_robot(rob, task, q0, tray_traj, N, n_cruise, interior, solver
 LAST_RESORT = ("monotone",)
 
 
-def _start_guess(ocp, rob, task, q0, N, n_cruise, interior, solver, start, tilt) -> dict:
+def _start_guess(ocp, rob, task, q0, N, n_cruise, interior, solver, start, tilt, budget: Budget) -> dict:
     """The robot NLP's guess from one start: the tray-level optimum from the analytic plan
     ``start`` on the robot's mesh (not refined), made robot-aware by
     :func:`_reference_for_robot`, as a stage-wise vector with its time unit and ramp bound."""
     tray_traj, tray_info = plan_optimal(task, N=N, interior=interior, solver=solver, warm_start=start, tilt=tilt,
-                                        refine=False)
-    guess = _reference_for_robot(rob, task, q0, tray_traj, N, n_cruise, interior, solver, start, tilt)
+                                        refine=False, time_limit=_tray_time_limit(budget))
+    guess = _reference_for_robot(rob, task, q0, tray_traj, N, n_cruise, interior, solver, start, tilt, budget)
     durations, layout_ok, (Q, DQ, DDQ, jerk), guess_limits = guess
     X0 = np.column_stack([Q, DQ, DDQ, np.append(durations, durations[-1])])
     U0 = np.column_stack([jerk, np.append(np.diff(durations), 0.0)])
@@ -275,17 +294,20 @@ def _start_guess(ocp, rob, task, q0, N, n_cruise, interior, solver, start, tilt)
             "tray_info": tray_info, "guess_limits": guess_limits}
 
 
-def _solve_rounds(ocp, rob, task, q0, w0, h_ref, ramp_max, max_rounds, first_tries=tuple(ROBOT_ATTEMPTS)):
+def _solve_rounds(ocp, rob, task, q0, w0, h_ref, ramp_max, max_rounds, first_tries=tuple(ROBOT_ATTEMPTS),
+                  budget: Budget | None = None):
     """The robot NLP from the guess ``w0``, checked at 1 kHz and tightened (at most
     ``max_rounds`` times); the first solve tries ``first_tries`` (of ROBOT_ATTEMPTS) in turn
     until one converges, every tightening round the primal-dual warm start and then all of
-    ROBOT_ATTEMPTS.
+    ROBOT_ATTEMPTS; once ``budget`` is out of time no further try or round begins, and the
+    running solve is stopped (:meth:`toptray.robot.ocp.RobotOCP.solve`).
     Returns the last trajectory and solution, the rounds, whether the first solve converged
     and the tightened margin, torque and velocity scales and position margin."""
     end = task.start + task.delta
     margin, limits, torque_scale, rate_scale, velocity_scale = task.margin, task.limits, 1.0, 1.0, 1.0
     pos_margin = np.zeros(NJ)
     rounds, lam, traj, sol, first_converged = [], None, None, None, False
+    budget = budget or Budget(math.inf, math.inf)
     for rnd in range(max_rounds + 1):
         params = ocp.params(task, task.start, margin, limits, torque_scale, h_ref, rate_scale)
         lbx, ubx = ocp.bounds(q0, ramp_max, velocity_scale, pos_margin)
@@ -296,8 +318,9 @@ def _solve_rounds(ocp, rob, task, q0, w0, h_ref, ramp_max, max_rounds, first_tri
             tries = ["warm start"] + tries
         for i, attempt in enumerate(tries):
             sol = ocp.solve(params, lbx, ubx, end, w0, lam if attempt == "warm start" else None, velocity_scale,
-                            attempt="kkt-error" if attempt == "warm start" else attempt, position_margin=pos_margin)
-            if sol["success"] or i + 1 == len(tries):
+                            attempt="kkt-error" if attempt == "warm start" else attempt, position_margin=pos_margin,
+                            time_left=budget.time_left)
+            if sol["success"] or i + 1 == len(tries) or budget.out_of_time:
                 break
             # IPOPT's barrier update can stall on this non-convex problem: the next try (ROBOT_ATTEMPTS)
             rounds.append({"status": sol["status"] + f" ({attempt}; re-solved, {tries[i + 1]})", "success": False,
@@ -313,7 +336,7 @@ def _solve_rounds(ocp, rob, task, q0, w0, h_ref, ramp_max, max_rounds, first_tri
             break
         X, U = sol["X"], sol["U"]
         traj = JointTrajectory(rob, q0, np.maximum(X[:-1, -1], 0.0), U[:, :NJ])
-        if not sol["success"] or rnd == max_rounds:
+        if not sol["success"] or rnd == max_rounds or budget.out_of_time:
             break
         smp = traj.sample_1khz()
         report = check_samples(smp, task, position_tol=LINE_TOL)
@@ -353,19 +376,28 @@ def _solve_rounds(ocp, rob, task, q0, w0, h_ref, ramp_max, max_rounds, first_tri
 
 def plan_robot(task: Task, *, robot="panda", start_q=None, tray_offset: float = DEFAULT_TRAY_OFFSET, N: int = DEFAULT_ROBOT_N,
                interior: int = DEFAULT_INTERIOR, n_cruise: int = N_CRUISE, solver: str = "ipopt",
-               warm_start: str = "paper", tilt: bool = True, max_rounds: int = MAX_ROUNDS, compile: bool = False):
+               warm_start: str = "paper", tilt: bool = True, max_rounds: int = MAX_ROUNDS, compile: bool = False,
+               time_limit: float | None = None):
     """Time-optimal joint plan of the Panda for ``task`` (see the module docstring).
     ``compile``: the NLP's stage derivatives as compiled C (:mod:`toptray.robot.compiled`).
+    ``time_limit`` [s]: the wall-clock budget of the whole plan (step 6), None for none.
     Returns (JointTrajectory, info); ``info["start"]`` is the actual start point of R."""
     if robot != "panda":
         raise InvalidInput(f"unknown robot {robot!r} (choose from panda)")
     if solver != "ipopt":
-        # refused rather than left to hang: RobotOCP builds the stage-wise fatrop form (final-pose
-        # rows after the last stage), but on the paper's experiment fatrop's first solve from the
-        # IPOPT guess had printed no iteration after 10 minutes (CasADi 3.7, fatrop print level 1)
+        # refused: RobotOCP builds the stage-wise fatrop form (final-pose rows after the last
+        # stage), but fatrop does not solve it. On the paper's experiment from the IPOPT guess
+        # (CasADi 3.7, fatrop 1.1.8, print level 5; IPOPT converges from it in 87 iterations):
+        # the objective grew and fatrop went into restoration within 22 iterations, and it was
+        # still there after 580 iterations (90 s; the dual infeasibility 1e14), also with the
+        # line rows of the nodes declared as equalities. fatrop takes no user Hessian, so each
+        # of its iterations also evaluates CasADi's derivatives of the whole MX graph (~100 ms).
         raise InvalidInput(f"robot plans are solved with ipopt only, got solver {solver!r}")
     if not (np.isfinite(tray_offset) and 0.0 <= tray_offset <= 0.5):
         raise InvalidInput(f"tray offset must be in [0, 0.5] m, got {tray_offset!r}")
+    if time_limit is not None and not (isinstance(time_limit, (int, float)) and time_limit > 0):
+        raise InvalidInput(f"time limit must be > 0 s, got {time_limit!r}")
+    budget = Budget(math.inf if time_limit is None else float(time_limit), math.inf)
     rob = load_panda(task.body, tray_offset)
     q0 = start_configuration(rob, start_q)
     p0, _ = tray_pose(rob, q0)
@@ -388,10 +420,14 @@ def plan_robot(task: Task, *, robot="panda", start_q=None, tray_offset: float = 
     rounds, guesses, out, usable = [], {}, None, None
     for tries in passes:
         for start in starts:
+            if out is not None and budget.out_of_time:
+                break
             if start not in guesses:
-                guesses[start] = _start_guess(ocp, rob, task, q0, N, n_cruise, interior, solver, start, tilt)
+                guesses[start] = _start_guess(ocp, rob, task, q0, N, n_cruise, interior, solver, start, tilt, budget)
             g = guesses[start]
-            out = _solve_rounds(ocp, rob, task, q0, g["w0"], g["h_ref"], g["ramp_max"], max_rounds, tries)
+            if budget.out_of_time:  # (the tray-level plans of the guess took the rest)
+                break
+            out = _solve_rounds(ocp, rob, task, q0, g["w0"], g["h_ref"], g["ramp_max"], max_rounds, tries, budget)
             for r in out["rounds"]:
                 r["start"] = start
             rounds += out["rounds"]
@@ -399,8 +435,13 @@ def plan_robot(task: Task, *, robot="panda", start_q=None, tray_offset: float = 
                 usable = (out, g)
             if out["first_converged"]:
                 break
-        if out["first_converged"]:
+        if out is None or out["first_converged"] or budget.out_of_time:
             break
+    time_up = budget.out_of_time
+    if out is None:
+        raise SolverFailed(f"the {time_limit:g} s time limit ran out before the robot NLP was solved (in the "
+                           "tray-level plans of its warm start)", {"robot": "panda", "time_limit": time_limit,
+                                                                   "time_limit_reached": True, "rounds": []})
     if out["traj"] is None and usable is not None:
         # the last start gave no finite iterate (a crash): the last finite one, for inspection
         out, g = usable
@@ -436,7 +477,10 @@ def plan_robot(task: Task, *, robot="panda", start_q=None, tray_offset: float = 
         "dynamics_residual": sol["dynamics_residual"] if sol is not None else None,
         "warm_start_limits": {k: getattr(guess_limits, k) for k in ("velocity", "acceleration", "jerk", "angular_velocity",
                                                                    "angular_acceleration", "angular_jerk")},
+        "time_limit": time_limit,
+        "time_limit_reached": time_up,
     }
     if traj is None:
-        raise SolverFailed(f"the robot-level solver failed ({info['return_status']}) without a usable iterate", info)
+        raise SolverFailed(f"the robot-level solver failed ({info['return_status']}) without a usable iterate"
+                           + (f"; the {time_limit:g} s time limit ran out" if time_up else ""), info)
     return traj, info

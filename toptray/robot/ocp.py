@@ -54,6 +54,7 @@ import time
 import casadi as ca
 import numpy as np
 
+from ..deadline import IterationDeadline
 from ..model import Cylinder
 from ..ocp import ROBUST_OPTIONS, WARM_START_OPTIONS, converged, scaled_solve, solver_variant
 from ..physics import contact_state
@@ -83,6 +84,9 @@ ROBOT_ATTEMPTS = {
     "filter": {"ipopt.adaptive_mu_globalization": "obj-constr-filter"},
     "monotone": ROBUST_OPTIONS,
 }
+
+#: IPOPT's status of a solve stopped by the plan's time limit (:class:`toptray.deadline.IterationDeadline`)
+TIME_UP_STATUS = "User_Requested_Stop"
 
 NJ = 7
 NXS, NUS = 3 * NJ + 1, NJ + 1  # (q, dq, ddq, h), (jerk, dh)
@@ -318,12 +322,15 @@ class RobotOCP:
         nlp = {"x": wv, "p": P, "f": f, "g": G}
         self.ng = nlp["g"].shape[0]
         self._eq = np.array(eq)
+        self._deadline = IterationDeadline(self.nw, self.ng, NP)
         if solver == "ipopt":
             opts = {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes", "ipopt.tol": 1e-8,
                     "ipopt.constr_viol_tol": 1e-9, "ipopt.max_iter": ROBOT_MAX_ITER, "ipopt.mu_strategy": "adaptive",
                     "ipopt.adaptive_mu_globalization": "kkt-error",
                     # converged to the tolerance or failed, never IPOPT's "acceptable" level
-                    "ipopt.acceptable_iter": 0}
+                    "ipopt.acceptable_iter": 0,
+                    # stops a solve between iterations at the plan's time limit (solve(time_left=...))
+                    "iteration_callback": self._deadline}
             if derivatives != "auto":
                 d = stage_derivatives(step, stage_path, final, REG_ROBOT)
                 if derivatives == "compiled":
@@ -439,16 +446,23 @@ class RobotOCP:
         return solvers[attempt]
 
     def solve(self, params, lbx, ubx, end_position, w0, lam=None, velocity_scale: float = 1.0,
-              attempt: str = "kkt-error", position_margin=0.0):
+              attempt: str = "kkt-error", position_margin=0.0, time_left: float = np.inf):
         """Solve from the physical guess w0, with the primal-dual warm start of
         :attr:`warm_solver` if multipliers ``lam`` are given, else with the solver of
-        ``attempt`` (:meth:`attempt_solver`); returns a dict with X, U, status and statistics."""
+        ``attempt`` (:meth:`attempt_solver`); ``time_left`` [s]: IPOPT stops between two
+        iterations once it has passed (status :data:`TIME_UP_STATUS`, the last iterate kept).
+        Returns a dict with X, U, status and statistics."""
         h_ref = params[-1]
         sc = self.scale_vector(h_ref)
         lbg, ubg = self.constraint_bounds(end_position, velocity_scale, position_margin)
         warm = lam is not None
         solver = self.warm_solver if warm else self.attempt_solver(attempt)
-        w, gval, lam_x, lam_g, _, stats, wall = scaled_solve(solver, w0, lbx, ubx, sc, params, lbg, ubg, lam if warm else None)
+        self._deadline.deadline = time.monotonic() + time_left
+        try:
+            w, gval, lam_x, lam_g, _, stats, wall = scaled_solve(solver, w0, lbx, ubx, sc, params, lbg, ubg,
+                                                                 lam if warm else None)
+        finally:
+            self._deadline.deadline = np.inf
         return {
             "X": w[self._xi], "U": w[self._ui], "w": w, "success": converged(stats),
             "status": str(stats.get("return_status", "unknown")), "iterations": int(stats.get("iter_count", -1)),
