@@ -209,3 +209,31 @@ def test_a_crashed_last_robot_start_keeps_the_earlier_starts_iterate(monkeypatch
     assert "did not converge (Maximum_Iterations_Exceeded)" in res.message
     assert res.info["return_status"] == "Maximum_Iterations_Exceeded" and not res.info["optimal"]
     assert {r["start"] for r in res.info["rounds"]} == {"paper", "scurve"}
+
+
+def test_time_limit_stops_a_running_ipopt_solve_and_keeps_its_iterate(monkeypatch):
+    """The clock is made to jump past the limit at the second look of the first solve
+    (iteration DEADLINE_CHECK_STEP): IPOPT stops there with User_Requested_Stop, nothing else
+    begins, and the stopped iterate is returned, judged by the check and never labelled optimal,
+    with the time limit named."""
+    import time
+
+    from toptray.deadline import IterationDeadline
+    from toptray.ocp import DEADLINE_CHECK_STEP
+
+    real_clock, real_eval, skip, looks = time.monotonic, IterationDeadline.eval, [0.0], []
+    monkeypatch.setattr(time, "monotonic", lambda: real_clock() + skip[0])
+
+    def eval_with_a_jump(self, arg):
+        looks.append(1)
+        if len(looks) == 2:
+            skip[0] = 1e6
+        return real_eval(self, arg)
+
+    monkeypatch.setattr(IterationDeadline, "eval", eval_with_a_jump)
+    res = plan(paper_task(), "optimal", time_limit=30.0)
+    rounds = res.info["rounds"]
+    assert len(rounds) == 1 and rounds[0]["status"] == "User_Requested_Stop"
+    assert rounds[0]["iterations"] == DEADLINE_CHECK_STEP
+    assert res.trajectory is not None and res.status in (Status.FAILED, Status.FEASIBLE)
+    assert "30 s time limit ran out" in res.message and "while tightening" not in res.message

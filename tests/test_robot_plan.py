@@ -393,17 +393,27 @@ def test_robot_time_limit_stops_the_running_solve_and_keeps_its_iterate(monkeypa
 
     from toptray.deadline import IterationDeadline
     from toptray.result import Status
-    from toptray.robot.ocp import TIME_UP_STATUS
+    from toptray.robot.ocp import TIME_UP_STATUS, RobotOCP
 
-    real_clock, real_eval, skip, calls = time.monotonic, IterationDeadline.eval, [0.0], []
+    real_clock, real_eval, real_solve = time.monotonic, IterationDeadline.eval, RobotOCP.solve
+    skip, calls, robot_solving = [0.0], [], [False]
     monkeypatch.setattr(time, "monotonic", lambda: real_clock() + skip[0])
 
+    def solve_flagged(self, *args, **kwargs):  # (the tray-level solves of the warm start look too)
+        robot_solving[0] = True
+        try:
+            return real_solve(self, *args, **kwargs)
+        finally:
+            robot_solving[0] = False
+
     def eval_with_a_jump(self, arg):
-        calls.append(1)
-        if len(calls) == 3:
-            skip[0] = 1e6
+        if robot_solving[0]:
+            calls.append(1)
+            if len(calls) == 3:
+                skip[0] = 1e6
         return real_eval(self, arg)
 
+    monkeypatch.setattr(RobotOCP, "solve", solve_flagged)
     monkeypatch.setattr(IterationDeadline, "eval", eval_with_a_jump)
     res = plan(paper_task(), "optimal", robot="panda", time_limit=600.0)
     rounds = res.info["rounds"]

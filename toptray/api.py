@@ -118,10 +118,13 @@ def plan(task: Task, method: str = "optimal", **options) -> PlanResult:
         elif optimizer and not info["optimal"]:
             why = f"solver did not converge ({info['return_status']}) and its last iterate " + why[5:]
         if info.get("note_time"):
-            why += f" ({info['note_time']} while tightening)"
+            # a converged plan stopped before its tightening rounds, or a solve stopped by the limit
+            why += f" ({info['note_time']}" + (" while tightening)" if info["optimal"] else ")")
         return PlanResult(method, Status.FAILED, traj, solve_time, why, info, report)
     if optimizer and not info["optimal"]:
         msg = info.get("note") or info.get("not_optimal") or f"solver did not converge ({info['return_status']})"
+        if info.get("note_time"):
+            msg += f" ({info['note_time']})"
         return PlanResult(method, Status.FAILED if "note" in info else Status.FEASIBLE, traj, solve_time,
                           msg + "; the plan passes the independent 1 kHz check but is NOT optimal", info, report)
     status = Status.OPTIMAL if optimizer else Status.FEASIBLE

@@ -52,7 +52,7 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-from .deadline import DeadlineExceeded, call_with_deadline
+from .deadline import DeadlineExceeded, IterationDeadline, call_with_deadline
 from .model import Cylinder, Task
 from .physics import contact_state
 
@@ -302,6 +302,11 @@ def fatrop_deadline(time_left: float) -> float:
     return max(MIN_FATROP_DEADLINE, min(FATROP_DEADLINE, time_left))
 
 
+#: IPOPT iterations between two looks at the plan's time limit in a tray-level solve
+#: (:class:`toptray.deadline.IterationDeadline`): a look costs about 80 us against about 3.6 ms
+#: an iteration (measured on the paper's experiment: +2 % NLP time when every iteration looks),
+#: so a running solve overshoots the limit by at most 10 iterations (~40 ms)
+DEADLINE_CHECK_STEP = 10
 #: IPOPT's own wall-time cap of one solve [s] (checked between its iterations): the slowest
 #: healthy tray-level solve measured took 8.8 s (N = 30, cold, 335 iterations).
 SOLVE_WALL_TIME = 60.0
@@ -446,6 +451,7 @@ class TrayOCP:
         nlp = {"x": ca.vertcat(*w), "p": P, "f": f, "g": ca.vertcat(*g)}
         self.ng = nlp["g"].shape[0]
         self._eq = np.array(eq)
+        self._deadline = IterationDeadline(self.nw, self.ng, NP)
         if solver == "ipopt":
             opts = {
                 "ipopt.print_level": 0,
@@ -460,6 +466,9 @@ class TrayOCP:
                 # quasi-Newton tries use it, to detect a stall (STALL_ACCEPTABLE)
                 "ipopt.acceptable_iter": 0,
                 "ipopt.mu_strategy": "adaptive",
+                # stops a solve at the plan's time limit (solve(time_left=...))
+                "iteration_callback": self._deadline,
+                "iteration_callback_step": DEADLINE_CHECK_STEP,
             }
         else:
             opts = {
@@ -673,15 +682,21 @@ class TrayOCP:
         if given (those of a previous solve of this OCP, in its scaled variables), select the
         primal-dual warm start of :attr:`warm_solver` (exact Hessian); otherwise ``attempt``
         (one of :data:`ATTEMPTS`) the solver of :meth:`attempt_solver`. ``time_left`` [s]: what
-        is left of the plan's time limit; a fatrop solve is stopped at it (or at
-        :data:`FATROP_DEADLINE`, whichever comes first)."""
+        is left of the plan's time limit; an IPOPT solve stops at it (looking every
+        :data:`DEADLINE_CHECK_STEP` iterations; status ``User_Requested_Stop``, the last iterate
+        kept), a fatrop solve is killed at it (or at :data:`FATROP_DEADLINE`, whichever comes
+        first; no iterate)."""
         lbg, ubg = self.constraint_bounds()
         sc = self.scale_vector(params)
         warm = lam_x0 is not None and lam_g0 is not None
         solver = self.warm_solver if warm else self.attempt_solver(attempt)
-        w, g, lam_x, lam_g, f, stats, wall = scaled_solve(solver, w0, lbx, ubx, sc, params,
-                                                       lbg, ubg, (lam_x0, lam_g0) if warm else None,
-                                                       fatrop_deadline(time_left) if self.solver_name == "fatrop" else None)
+        self._deadline.deadline = time.monotonic() + time_left
+        try:
+            w, g, lam_x, lam_g, f, stats, wall = scaled_solve(
+                solver, w0, lbx, ubx, sc, params, lbg, ubg, (lam_x0, lam_g0) if warm else None,
+                fatrop_deadline(time_left) if self.solver_name == "fatrop" else None)
+        finally:
+            self._deadline.deadline = np.inf
         X, U = w[self._xi], w[self._ui]
         path = g[self._path_rows].reshape(self.K, self.interior + 1, NPATH)
         residuals = {"dynamics_scaled": float(np.max(np.abs(g[self._gap_rows])))}

@@ -96,8 +96,10 @@ MAX_ROUNDS = 5
 #: bar either). 1e-3 is half of the issue's 0.2 % bar for the level-tray optimum.
 NEVER_SLOWER_TOL = 1e-3
 #: Wall-clock budget of one plan [s]: no new solve (tightening round or start) begins after it,
-#: a fatrop solve is stopped at it (:func:`toptray.ocp.fatrop_deadline`); each IPOPT solve is
-#: also capped at :data:`toptray.ocp.SOLVE_WALL_TIME`. Healthy plans of the
+#: a running IPOPT solve stops at it within :data:`toptray.ocp.DEADLINE_CHECK_STEP` iterations
+#: (its last iterate kept) and a fatrop solve is killed at it
+#: (:func:`toptray.ocp.fatrop_deadline`); each IPOPT solve is also capped at
+#: :data:`toptray.ocp.SOLVE_WALL_TIME`. Healthy plans of the
 #: regression lines take 0.5-3 s; the property suite found very slender objects on long lines
 #: (accelerations of 0.05 m/s^2) where the multi-start took about 90 s.
 TIME_LIMIT = 60.0
