@@ -304,8 +304,9 @@ def fatrop_deadline(time_left: float) -> float:
 
 #: IPOPT iterations between two looks at the plan's time limit in a tray-level solve
 #: (:class:`toptray.deadline.IterationDeadline`): a look costs about 80 us against about 3.6 ms
-#: an iteration (measured on the paper's experiment: +2 % NLP time when every iteration looks),
-#: so a running solve overshoots the limit by at most 10 iterations (~40 ms)
+#: an iteration (measured on the paper's experiment, first solve, medians of 41: +1.7-2 % NLP time
+#: when every iteration looks, within the noise (-0.2 %) when every 10th does), so a running solve
+#: overshoots the limit by at most 10 iterations (~40 ms)
 DEADLINE_CHECK_STEP = 10
 #: IPOPT's own wall-time cap of one solve [s] (checked between its iterations): the slowest
 #: healthy tray-level solve measured took 8.8 s (N = 30, cold, 335 iterations).
