@@ -73,7 +73,7 @@ def test_iteration_deadline_stops_ipopt_between_iterations_and_keeps_the_iterate
     User_Requested_Stop and returns the initial point, not a NaN."""
     import casadi as ca
 
-    from toptray.deadline import IterationDeadline
+    from toptray.deadline import TIME_UP_STATUS, IterationDeadline
 
     x, p = ca.SX.sym("x", 2), ca.SX.sym("p")
     stop = IterationDeadline(2, 1, 1)
@@ -84,8 +84,10 @@ def test_iteration_deadline_stops_ipopt_between_iterations_and_keeps_the_iterate
     sol = solver(x0=x0, p=0, lbg=-10, ubg=10)
     assert solver.stats()["success"]
     assert np.allclose(np.array(sol["x"]).ravel(), [1.0, 1.0], atol=1e-6)  # IPOPT's tol 1e-8 on the KKT error
-    stop.deadline = time.monotonic()
-    sol = solver(x0=x0, p=0, lbg=-10, ubg=10)
+    with stop.within(0.0):
+        sol = solver(x0=x0, p=0, lbg=-10, ubg=10)
+    assert stop.deadline == float("inf")
     st = solver.stats()
-    assert st["return_status"] == "User_Requested_Stop" and not st["success"] and st["iter_count"] == 0
+    assert st["return_status"] == TIME_UP_STATUS == "User_Requested_Stop" and not st["success"]
+    assert st["iter_count"] == 0
     assert np.array_equal(np.array(sol["x"]).ravel(), x0)

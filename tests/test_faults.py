@@ -213,12 +213,12 @@ def test_a_crashed_last_robot_start_keeps_the_earlier_starts_iterate(monkeypatch
 
 def test_time_limit_stops_a_running_ipopt_solve_and_keeps_its_iterate(monkeypatch):
     """The clock is made to jump past the limit at the second look of the first solve
-    (iteration DEADLINE_CHECK_STEP): IPOPT stops there with User_Requested_Stop, nothing else
+    (iteration DEADLINE_CHECK_STEP): IPOPT stops there (TIME_UP_STATUS), nothing else
     begins, and the stopped iterate is returned, judged by the check and never labelled optimal,
     with the time limit named."""
     import time
 
-    from toptray.deadline import IterationDeadline
+    from toptray.deadline import TIME_UP_STATUS, IterationDeadline
     from toptray.ocp import DEADLINE_CHECK_STEP
 
     real_clock, real_eval, skip, looks = time.monotonic, IterationDeadline.eval, [0.0], []
@@ -233,7 +233,7 @@ def test_time_limit_stops_a_running_ipopt_solve_and_keeps_its_iterate(monkeypatc
     monkeypatch.setattr(IterationDeadline, "eval", eval_with_a_jump)
     res = plan(paper_task(), "optimal", time_limit=30.0)
     rounds = res.info["rounds"]
-    assert len(rounds) == 1 and rounds[0]["status"] == "User_Requested_Stop"
+    assert len(rounds) == 1 and rounds[0]["status"] == TIME_UP_STATUS
     assert rounds[0]["iterations"] == DEADLINE_CHECK_STEP
     assert res.trajectory is not None and res.status in (Status.FAILED, Status.FEASIBLE)
     assert "30 s time limit ran out" in res.message and "while tightening" not in res.message

@@ -393,7 +393,8 @@ def test_robot_time_limit_stops_the_running_solve_and_keeps_its_iterate(monkeypa
 
     from toptray.deadline import IterationDeadline
     from toptray.result import Status
-    from toptray.robot.ocp import TIME_UP_STATUS, RobotOCP
+    from toptray.deadline import TIME_UP_STATUS
+    from toptray.robot.ocp import RobotOCP
 
     real_clock, real_eval, real_solve = time.monotonic, IterationDeadline.eval, RobotOCP.solve
     skip, calls, robot_solving = [0.0], [], [False]

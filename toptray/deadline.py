@@ -15,6 +15,7 @@ solve that keeps iterating is stopped there at a deadline, and its last iterate 
 
 from __future__ import annotations
 
+import contextlib
 import os
 import pickle
 import select
@@ -77,10 +78,14 @@ def call_with_deadline(fn, seconds: float):
     return value
 
 
+#: IPOPT's status of a solve stopped by :class:`IterationDeadline`
+TIME_UP_STATUS = "User_Requested_Stop"
+
+
 class IterationDeadline(ca.Callback):
     """An IPOPT ``iteration_callback`` that stops the solve once ``time.monotonic()`` passes
-    :attr:`deadline` (IPOPT's status ``User_Requested_Stop``, with the last iterate as the
-    solution); the default deadline (``inf``) never stops it. One instance serves every solver
+    :attr:`deadline` (status :data:`TIME_UP_STATUS`, with the last iterate as the solution); the
+    default deadline (``inf``) never stops it; :meth:`within` sets it for one solve. One instance serves every solver
     of an NLP with ``nx`` variables, ``ng`` constraints and ``np_`` parameters (the sizes of the
     solver outputs it is called with); measured cost on the robot NLP: within the noise of its
     20 ms iterations."""
@@ -108,3 +113,12 @@ class IterationDeadline(ca.Callback):
 
     def eval(self, arg):
         return [1 if time.monotonic() > self.deadline else 0]
+
+    @contextlib.contextmanager
+    def within(self, seconds: float):
+        """The deadline ``seconds`` from now inside the block, none after it."""
+        self.deadline = time.monotonic() + seconds
+        try:
+            yield
+        finally:
+            self.deadline = float("inf")

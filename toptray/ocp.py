@@ -684,20 +684,17 @@ class TrayOCP:
         primal-dual warm start of :attr:`warm_solver` (exact Hessian); otherwise ``attempt``
         (one of :data:`ATTEMPTS`) the solver of :meth:`attempt_solver`. ``time_left`` [s]: what
         is left of the plan's time limit; an IPOPT solve stops at it (looking every
-        :data:`DEADLINE_CHECK_STEP` iterations; status ``User_Requested_Stop``, the last iterate
-        kept), a fatrop solve is killed at it (or at :data:`FATROP_DEADLINE`, whichever comes
-        first; no iterate)."""
+        :data:`DEADLINE_CHECK_STEP` iterations; status :data:`~toptray.deadline.TIME_UP_STATUS`,
+        the last iterate kept), a fatrop solve is killed at it (or at :data:`FATROP_DEADLINE`,
+        whichever comes first; no iterate)."""
         lbg, ubg = self.constraint_bounds()
         sc = self.scale_vector(params)
         warm = lam_x0 is not None and lam_g0 is not None
         solver = self.warm_solver if warm else self.attempt_solver(attempt)
-        self._deadline.deadline = time.monotonic() + time_left
-        try:
+        with self._deadline.within(time_left):
             w, g, lam_x, lam_g, f, stats, wall = scaled_solve(
                 solver, w0, lbx, ubx, sc, params, lbg, ubg, (lam_x0, lam_g0) if warm else None,
                 fatrop_deadline(time_left) if self.solver_name == "fatrop" else None)
-        finally:
-            self._deadline.deadline = np.inf
         X, U = w[self._xi], w[self._ui]
         path = g[self._path_rows].reshape(self.K, self.interior + 1, NPATH)
         residuals = {"dynamics_scaled": float(np.max(np.abs(g[self._gap_rows])))}

@@ -31,7 +31,7 @@ Procedure:
 6. **Time limit** (``time_limit``, none by default): no solve (tray-level plan of the warm
    start, robot try, tightening round, start) begins once it has passed, and a running robot
    solve stops at it between two IPOPT iterations (status
-   :data:`~toptray.robot.ocp.TIME_UP_STATUS`), keeping its last iterate, which the check then
+   :data:`~toptray.deadline.TIME_UP_STATUS`), keeping its last iterate, which the check then
    judges (never labelled optimal). ``info["time_limit_reached"]`` says whether it ran out.
 """
 

@@ -85,9 +85,6 @@ ROBOT_ATTEMPTS = {
     "monotone": ROBUST_OPTIONS,
 }
 
-#: IPOPT's status of a solve stopped by the plan's time limit (:class:`toptray.deadline.IterationDeadline`)
-TIME_UP_STATUS = "User_Requested_Stop"
-
 NJ = 7
 NXS, NUS = 3 * NJ + 1, NJ + 1  # (q, dq, ddq, h), (jerk, dh)
 PARAMS = ("p0x", "p0y", "p0z", "e1x", "e1y", "e1z", "e2x", "e2y", "e2z", "radius", "height", "friction", "mass",
@@ -450,19 +447,16 @@ class RobotOCP:
         """Solve from the physical guess w0, with the primal-dual warm start of
         :attr:`warm_solver` if multipliers ``lam`` are given, else with the solver of
         ``attempt`` (:meth:`attempt_solver`); ``time_left`` [s]: IPOPT stops between two
-        iterations once it has passed (status :data:`TIME_UP_STATUS`, the last iterate kept).
-        Returns a dict with X, U, status and statistics."""
+        iterations once it has passed (status :data:`~toptray.deadline.TIME_UP_STATUS`, the last
+        iterate kept). Returns a dict with X, U, status and statistics."""
         h_ref = params[-1]
         sc = self.scale_vector(h_ref)
         lbg, ubg = self.constraint_bounds(end_position, velocity_scale, position_margin)
         warm = lam is not None
         solver = self.warm_solver if warm else self.attempt_solver(attempt)
-        self._deadline.deadline = time.monotonic() + time_left
-        try:
+        with self._deadline.within(time_left):
             w, gval, lam_x, lam_g, _, stats, wall = scaled_solve(solver, w0, lbx, ubx, sc, params, lbg, ubg,
                                                                  lam if warm else None)
-        finally:
-            self._deadline.deadline = np.inf
         return {
             "X": w[self._xi], "U": w[self._ui], "w": w, "success": converged(stats),
             "status": str(stats.get("return_status", "unknown")), "iterations": int(stats.get("iter_count", -1)),
