@@ -31,6 +31,9 @@ def test_paper_experiment_robot_plan_passes_both_checks_and_is_not_faster(tmp_pa
     assert obj["status"] == "optimal" and obj["check_passed"]
     info, m = obj["info"], obj["metrics"]
     assert obj["duration"] >= info["tray_level_duration"] * (1 - MESH_TOL)
+    from toptray.planners.robot_optimal import ROBOT_TIME_LIMIT
+
+    assert info["time_limit"] == ROBOT_TIME_LIMIT and not info["time_limit_reached"]
     # the robot's own limits hold on the 1 kHz samples (finite differences of q: 1 % / 5 %)
     for k in ("velocity", "acceleration", "torque"):
         assert m[f"max_joint_{k}_ratio_all"] <= 1.01

@@ -132,7 +132,7 @@ def build_parser() -> argparse.ArgumentParser:
                         "slower than an analytic plan; 6 with --robot); a mesh given is never refined")
     g.add_argument("--time-limit", type=float, default=None, metavar="S", dest="time_limit",
                    help="wall-clock budget of the plan [s]: no new solve starts after it, and a running solve "
-                        "is stopped at it (default 60; none with --robot)")
+                        "is stopped at it (default 60; 600 with --robot)")
     g = pp.add_argument_group("robot (with --method optimal)")
     g.add_argument("--robot", choices=["panda"], default=None,
                    help="plan the joint motion of a Franka Panda holding the tray (exports q1..q7, tau1..tau7 too)")

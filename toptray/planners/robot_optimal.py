@@ -28,9 +28,9 @@ Procedure:
    others have failed from both starts. Every round of ``info["rounds"]`` names its ``start``
    and its ``attempt`` (a try of ROBOT_ATTEMPTS, or ``"warm start"`` for the primal-dual warm
    start of a tightening round).
-6. **Time limit** (``time_limit``, none by default): no solve (tray-level plan of the warm
-   start, robot try, tightening round, start) begins once it has passed, and a running robot
-   solve stops at it between two IPOPT iterations (status
+6. **Time limit** (``time_limit``, :data:`ROBOT_TIME_LIMIT` by default): no solve (tray-level
+   plan of the warm start, robot try, tightening round, start) begins once it has passed, and a
+   running robot solve stops at it between two IPOPT iterations (status
    :data:`~toptray.deadline.TIME_UP_STATUS`), keeping its last iterate, which the check then
    judges (never labelled optimal). ``info["time_limit_reached"]`` says whether it ran out.
 """
@@ -70,6 +70,10 @@ START_TILT_TOL = 1e-4
 LIMIT_CLEARANCE = 1e-3
 
 
+#: Wall-clock budget of one robot plan [s] unless given (step 6 of the module docstring): a safety
+#: net. The slowest healthy plans measured took about 70-80 s (a line of the robot map whose
+#: first tries failed from both starts); the default never stops those. None: no limit.
+ROBOT_TIME_LIMIT = 600.0
 #: the shortest time limit handed to a tray-level plan of the warm start [s]: what is left of the
 #: robot plan's limit can fall just below zero between the check and the call
 MIN_TRAY_TIME_LIMIT = 1e-3
@@ -377,7 +381,7 @@ def _solve_rounds(ocp, rob, task, q0, w0, h_ref, ramp_max, max_rounds, first_tri
 def plan_robot(task: Task, *, robot="panda", start_q=None, tray_offset: float = DEFAULT_TRAY_OFFSET, N: int = DEFAULT_ROBOT_N,
                interior: int = DEFAULT_INTERIOR, n_cruise: int = N_CRUISE, solver: str = "ipopt",
                warm_start: str = "paper", tilt: bool = True, max_rounds: int = MAX_ROUNDS, compile: bool = False,
-               time_limit: float | None = None):
+               time_limit: float | None = ROBOT_TIME_LIMIT):
     """Time-optimal joint plan of the Panda for ``task`` (see the module docstring).
     ``compile``: the NLP's stage derivatives as compiled C (:mod:`toptray.robot.compiled`).
     ``time_limit`` [s]: the wall-clock budget of the whole plan (step 6), None for none.
