@@ -52,6 +52,8 @@ round, the NLP's per-constraint residuals at the nodes, the tightened margin and
 
 from __future__ import annotations
 
+import math
+import numbers
 import time
 from dataclasses import replace
 
@@ -146,6 +148,16 @@ STALL_POLISH = "warm start from stall"
 #: 6465 -> 5191 iterations; on the 48-task grid the same iterations, NLP time +8 % (exact-Hessian
 #: iterations cost more), T* lower on 3 (up to 0.62 %), higher on 3 (up to 0.07 %)
 CAP_STATUS = "Maximum_Iterations_Exceeded"
+
+
+def checked_time_limit(value) -> float:
+    """A caller's time limit [s] as a float: None means none (``inf``); anything but a real
+    number > 0 is an :class:`~toptray.errors.InvalidInput` naming it."""
+    if value is None:
+        return math.inf
+    if isinstance(value, bool) or not isinstance(value, numbers.Real) or not value > 0:
+        raise InvalidInput(f"time limit must be a number of seconds > 0 (or None), got {value!r}")
+    return float(value)
 
 
 class Budget:
@@ -370,7 +382,8 @@ def plan_optimal(
     what is left of the time and iteration budget, and return that plan if it is not slower;
     ``info["mesh_refined"]`` then names both meshes and the first mesh's duration, and
     ``info["rounds"]`` lists the solves of both (each round with its ``N``). Returns
-    (trajectory, info)."""
+    (trajectory, info); ``time_limit`` None: no limit."""
+    time_limit = checked_time_limit(time_limit)
     t0 = time.monotonic()
     traj, info, slower = _plan_on_mesh(task, N, interior, solver, warm_start, tilt, roll, max_rounds, time_limit,
                                        iteration_budget)
@@ -418,8 +431,6 @@ def _plan_on_mesh(task: Task, N: int, interior: int, solver: str, warm_start: st
         raise InvalidInput(f"mesh size N must be an integer >= 2, got {N!r}")
     if not (isinstance(interior, int) and interior >= 0):
         raise InvalidInput(f"interior points must be an integer >= 0, got {interior!r}")
-    if not time_limit > 0:
-        raise InvalidInput(f"time limit must be > 0 s, got {time_limit!r}")
     if not (isinstance(iteration_budget, int) and iteration_budget >= 1):
         raise InvalidInput(f"iteration budget must be an integer >= 1, got {iteration_budget!r}")
     budget = Budget(time_limit, iteration_budget)

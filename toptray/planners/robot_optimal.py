@@ -50,8 +50,8 @@ from ..robot.ik import joint_limit_margin, solve_ik, solve_ik_pose, tray_pose
 from ..robot.ocp import NJ, ROBOT_ATTEMPTS, get_robot_ocp
 from ..robot.panda import DEFAULT_TRAY_OFFSET, load_panda, ready_configuration
 from ..robot.trajectory import JointTrajectory, torque_rates
-from .optimal import (DEFAULT_INTERIOR, MAX_ROUNDS, TIGHTEN_TARGET, TIME_LIMIT, Budget, plan_optimal, tightened,
-                      tightened_margin)
+from .optimal import (DEFAULT_INTERIOR, MAX_ROUNDS, TIGHTEN_TARGET, TIME_LIMIT, Budget, checked_time_limit,
+                      plan_optimal, tightened, tightened_margin)
 
 #: the base centre may leave the line between the points where the OCP holds it on the line;
 #: 0.1 mm is the Panda's pose repeatability (Franka datasheet: +-0.1 mm)
@@ -399,9 +399,7 @@ def plan_robot(task: Task, *, robot="panda", start_q=None, tray_offset: float = 
         raise InvalidInput(f"robot plans are solved with ipopt only, got solver {solver!r}")
     if not (np.isfinite(tray_offset) and 0.0 <= tray_offset <= 0.5):
         raise InvalidInput(f"tray offset must be in [0, 0.5] m, got {tray_offset!r}")
-    if time_limit is not None and not (isinstance(time_limit, (int, float)) and time_limit > 0):
-        raise InvalidInput(f"time limit must be > 0 s, got {time_limit!r}")
-    budget = Budget(math.inf if time_limit is None else float(time_limit), math.inf)
+    budget = Budget(checked_time_limit(time_limit), math.inf)
     rob = load_panda(task.body, tray_offset)
     q0 = start_configuration(rob, start_q)
     p0, _ = tray_pose(rob, q0)
