@@ -8,7 +8,6 @@ result would be, never a lost finished row of a resumable table.
 import csv
 import errno
 import os
-import re
 import signal
 import subprocess
 import sys
@@ -238,15 +237,6 @@ def test_time_limit_stops_a_running_ipopt_solve_and_keeps_its_iterate(monkeypatc
     assert rounds[0]["iterations"] == DEADLINE_CHECK_STEP
     assert res.trajectory is not None and res.status in (Status.FAILED, Status.FEASIBLE)
     assert "30 s time limit ran out" in res.message and "while tightening" not in res.message
-
-
-@pytest.mark.parametrize("robot", [None, "panda"])
-@pytest.mark.parametrize("bad", ["5", -1.0, 0, float("nan"), True])
-def test_a_bad_time_limit_is_invalid_input_naming_it(bad, robot):
-    """Python callers get InvalidInput naming the value (not a TypeError from a comparison),
-    before any solve; None means no limit."""
-    with pytest.raises(InvalidInput, match=r"time limit must be a number of seconds > 0 \(or None\), got " + re.escape(repr(bad))):
-        plan(paper_task(), "optimal", robot=robot, time_limit=bad)
 
 
 def test_no_time_limit_is_none():

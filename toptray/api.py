@@ -96,7 +96,9 @@ def plan(task: Task, method: str = "optimal", **options) -> PlanResult:
     check, or when the solver gave no usable iterate (no trajectory; no claim about the task).
     Raises :class:`~toptray.errors.InvalidInput` for an unknown method or option.
     """
-    if method not in PLANNERS:
+    if not isinstance(task, Task):
+        raise InvalidInput(f"task must be a toptray.Task, got {type(task).__name__}")
+    if not (isinstance(method, str) and method in PLANNERS):
         raise InvalidInput(f"unknown method {method!r} (choose from {', '.join(PLANNERS)})")
     if options.get("robot") is not None:
         return _plan_robot(task, method, options)

@@ -52,15 +52,14 @@ round, the NLP's per-constraint residuals at the nodes, the tightened margin and
 
 from __future__ import annotations
 
-import math
-import numbers
 import time
 from dataclasses import replace
 
 import numpy as np
 
+from .. import options
 from ..check import check_samples, excess_ratios
-from ..errors import Infeasible, InvalidInput, SolverFailed
+from ..errors import Infeasible, SolverFailed
 from ..model import Task
 from ..ocp import ACCEPTABLE_STATUS, ATTEMPTS, NX, MotionScales, get_ocp
 from ..piecewise import JerkSegments
@@ -148,16 +147,6 @@ STALL_POLISH = "warm start from stall"
 #: 6465 -> 5191 iterations; on the 48-task grid the same iterations, NLP time +8 % (exact-Hessian
 #: iterations cost more), T* lower on 3 (up to 0.62 %), higher on 3 (up to 0.07 %)
 CAP_STATUS = "Maximum_Iterations_Exceeded"
-
-
-def checked_time_limit(value) -> float:
-    """A caller's time limit [s] as a float: None means none (``inf``); anything but a real
-    number > 0 is an :class:`~toptray.errors.InvalidInput` naming it."""
-    if value is None:
-        return math.inf
-    if isinstance(value, bool) or not isinstance(value, numbers.Real) or not value > 0:
-        raise InvalidInput(f"time limit must be a number of seconds > 0 (or None), got {value!r}")
-    return float(value)
 
 
 class Budget:
@@ -383,7 +372,9 @@ def plan_optimal(
     ``info["mesh_refined"]`` then names both meshes and the first mesh's duration, and
     ``info["rounds"]`` lists the solves of both (each round with its ``N``). Returns
     (trajectory, info); ``time_limit`` None: no limit."""
-    time_limit = checked_time_limit(time_limit)
+    time_limit = options.time_limit(time_limit)
+    max_rounds = options.integer("max rounds", max_rounds, 0)
+    tilt, roll, refine = (options.flag(n, v) for n, v in (("tilt", tilt), ("roll", roll), ("refine", refine)))
     t0 = time.monotonic()
     traj, info, slower = _plan_on_mesh(task, N, interior, solver, warm_start, tilt, roll, max_rounds, time_limit,
                                        iteration_budget)
@@ -423,16 +414,11 @@ def plan_optimal(
 def _plan_on_mesh(task: Task, N: int, interior: int, solver: str, warm_start: str, tilt: bool, roll: bool,
                   max_rounds: int, time_limit: float, iteration_budget: int):
     """:func:`plan_optimal` on one mesh: (trajectory, info, slower than the analytic bar)."""
-    if solver not in ("ipopt", "fatrop"):
-        raise InvalidInput(f"solver must be ipopt or fatrop, got {solver!r}")
-    if warm_start not in ("paper", "scurve", "cold"):
-        raise InvalidInput(f"warm start must be paper, scurve or cold, got {warm_start!r}")
-    if not (isinstance(N, int) and N >= 2):
-        raise InvalidInput(f"mesh size N must be an integer >= 2, got {N!r}")
-    if not (isinstance(interior, int) and interior >= 0):
-        raise InvalidInput(f"interior points must be an integer >= 0, got {interior!r}")
-    if not (isinstance(iteration_budget, int) and iteration_budget >= 1):
-        raise InvalidInput(f"iteration budget must be an integer >= 1, got {iteration_budget!r}")
+    options.choice("solver", solver, ("ipopt", "fatrop"))
+    options.choice("warm start", warm_start, ("paper", "scurve", "cold"))
+    N = options.integer("mesh size N", N, 2)
+    interior = options.integer("interior points", interior, 0)
+    iteration_budget = options.integer("iteration budget", iteration_budget, 1)
     budget = Budget(time_limit, iteration_budget)
     ocp = get_ocp(N, interior, solver)
     scurve_plan = plan_scurve(task)

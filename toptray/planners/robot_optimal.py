@@ -42,6 +42,7 @@ from dataclasses import replace
 
 import numpy as np
 
+from .. import options
 from ..check import check_samples, excess_ratios
 from ..errors import Infeasible, InvalidInput, SolverFailed
 from ..model import Task
@@ -50,8 +51,8 @@ from ..robot.ik import joint_limit_margin, solve_ik, solve_ik_pose, tray_pose
 from ..robot.ocp import NJ, ROBOT_ATTEMPTS, get_robot_ocp
 from ..robot.panda import DEFAULT_TRAY_OFFSET, load_panda, ready_configuration
 from ..robot.trajectory import JointTrajectory, torque_rates
-from .optimal import (DEFAULT_INTERIOR, MAX_ROUNDS, TIGHTEN_TARGET, TIME_LIMIT, Budget, checked_time_limit,
-                      plan_optimal, tightened, tightened_margin)
+from .optimal import (DEFAULT_INTERIOR, MAX_ROUNDS, TIGHTEN_TARGET, TIME_LIMIT, Budget, plan_optimal, tightened,
+                      tightened_margin)
 
 #: the base centre may leave the line between the points where the OCP holds it on the line;
 #: 0.1 mm is the Panda's pose repeatability (Franka datasheet: +-0.1 mm)
@@ -92,7 +93,10 @@ def _skew(v):
 def start_configuration(robot, start_q) -> np.ndarray:
     if start_q is None:
         return ready_configuration(robot)
-    q0 = np.asarray(start_q, dtype=float).ravel()
+    try:
+        q0 = np.asarray(start_q, dtype=float).ravel()
+    except (TypeError, ValueError):
+        q0 = np.array([])
     if q0.size != NJ or not np.all(np.isfinite(q0)):
         raise InvalidInput(f"start configuration must be 7 finite joint angles [rad], got {start_q!r}")
     lim = robot.limits
@@ -397,9 +401,12 @@ def plan_robot(task: Task, *, robot="panda", start_q=None, tray_offset: float = 
         # line rows of the nodes declared as equalities. fatrop takes no user Hessian, so each
         # of its iterations also evaluates CasADi's derivatives of the whole MX graph (~100 ms).
         raise InvalidInput(f"robot plans are solved with ipopt only, got solver {solver!r}")
-    if not (np.isfinite(tray_offset) and 0.0 <= tray_offset <= 0.5):
-        raise InvalidInput(f"tray offset must be in [0, 0.5] m, got {tray_offset!r}")
-    budget = Budget(checked_time_limit(time_limit), math.inf)
+    tray_offset = options.real_in("tray offset", tray_offset, 0.0, 0.5, "m")
+    N, interior = options.integer("mesh size N", N, 2), options.integer("interior points", interior, 0)
+    n_cruise, max_rounds = options.integer("cruise intervals", n_cruise, 1), options.integer("max rounds", max_rounds, 0)
+    options.choice("warm start", warm_start, ("paper", "scurve", "cold"))
+    tilt, compile = options.flag("tilt", tilt), options.flag("compile", compile)
+    budget = Budget(options.time_limit(time_limit), math.inf)
     rob = load_panda(task.body, tray_offset)
     q0 = start_configuration(rob, start_q)
     p0, _ = tray_pose(rob, q0)
