@@ -70,3 +70,15 @@ def test_a_bad_robot_option_is_invalid_input_naming_it(name, value, needle):
 def test_a_bad_task_or_method_is_invalid_input(task, method):
     with pytest.raises(InvalidInput, match="task must be a toptray.Task|unknown method"):
         plan(task, method)
+
+
+@pytest.mark.parametrize("body,limits,needle", [("cyl", None, "body must be a toptray.Cylinder, got str"),
+                                                (None, None, "body must be a toptray.Cylinder, got NoneType"),
+                                                (0, "x", "body must be a toptray.Cylinder, got int"),
+                                                (1, "x", "limits must be a toptray.Limits, got str")])
+def test_a_task_checks_the_types_of_its_body_and_limits(body, limits, needle):
+    from toptray import Cylinder, Limits, Task
+
+    body = Cylinder(0.008, 0.2) if body == 1 else body
+    with pytest.raises(InvalidInput, match=needle):
+        Task(np.array([0.5, 0.0, 0.0]), body, limits=Limits() if limits is None else limits)

@@ -175,6 +175,10 @@ class Task:
     margin: float = 0.0
 
     def __post_init__(self):
+        if not isinstance(self.body, Cylinder):
+            raise InvalidInput(f"body must be a toptray.Cylinder, got {type(self.body).__name__}")
+        if not isinstance(self.limits, Limits):
+            raise InvalidInput(f"limits must be a toptray.Limits, got {type(self.limits).__name__}")
         delta = _vector3("delta", self.delta)
         if np.linalg.norm(delta) < 1e-9:
             raise InvalidInput(f"delta must be a non-zero displacement, got {tuple(delta.tolist())}")
