@@ -1,6 +1,9 @@
 """The independent check must fail plans that are not feasible."""
 
+import re
+
 import numpy as np
+import pytest
 
 from conftest import line_task
 from toptray import Cylinder, Limits, Task, check_samples, plan
@@ -64,3 +67,23 @@ def test_csv_finite_differences_reproduce_the_analytic_samples(tmp_path):
     inner = slice(5, -5)
     assert np.median(np.abs(fd.acceleration[inner] - an.acceleration[inner])) < 1e-2
     assert np.median(np.abs(fd.omega[inner] - an.omega[inner])) < 1e-3
+
+
+def test_check_csv_from_python_names_a_bad_file(tmp_path):
+    """check_csv called from Python: a missing file, an empty one, one without the trajectory
+    columns and a binary one are InvalidInput naming the file and the reason (the CLI says the
+    same), not an OSError or a KeyError."""
+    import pathlib
+
+    from toptray import InvalidInput, check_csv, paper_task
+
+    empty, other, binary = tmp_path / "empty.csv", tmp_path / "other.csv", tmp_path / "binary.csv"
+    empty.write_text("")
+    other.write_text("a,b\n1,2\n3,4\n")
+    binary.write_bytes(b"\xff\xfe\x00 not text")
+    cases = [(pathlib.Path(tmp_path / "missing.csv"), "does not exist"), (str(tmp_path), "does not exist"),
+             (None, "does not exist"), (empty, "empty file"), (other, "no column t, x, y, z, qw, qx, qy, qz"),
+             (binary, "codec can't decode")]
+    for path, why in cases:
+        with pytest.raises(InvalidInput, match="FILE.csv .*" + re.escape(why)):
+            check_csv(path, paper_task())

@@ -29,10 +29,12 @@ samples (the planners hit limits exactly; this admits rounding only).
 from __future__ import annotations
 
 import csv
+import os
 from dataclasses import dataclass, field
 
 import numpy as np
 
+from .errors import InvalidInput
 from .model import GRAVITY, Task
 from .trajectory import Samples
 
@@ -230,18 +232,37 @@ def binding_constraints(metrics: dict, task: Task) -> list[str]:
     return names
 
 
+def not_a_trajectory(path, why) -> InvalidInput:
+    """The error of a file that is not a toptray trajectory CSV, saying why."""
+    return InvalidInput(f"FILE.csv {str(path)!r} is not a toptray trajectory CSV ({why})")
+
+
 def read_csv(path) -> dict:
-    """Columns of an exported trajectory CSV as float arrays keyed by header name."""
-    with open(path, newline="") as f:
-        header = next(csv.reader(f))
+    """Columns of an exported trajectory CSV as float arrays keyed by header name.
+    :class:`~toptray.errors.InvalidInput` if the file does not exist or is not such a CSV."""
+    if not isinstance(path, (str, os.PathLike)) or not os.path.isfile(path):
+        raise InvalidInput(f"FILE.csv {path if not isinstance(path, os.PathLike) else str(path)!r} does not exist")
     import warnings
 
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")  # an empty file is reported below, not warned about
-        data = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
+    try:
+        with open(path, newline="") as f:
+            header = next(csv.reader(f))
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")  # an empty file is reported below, not warned about
+            data = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
+    except (ValueError, StopIteration, UnicodeDecodeError) as exc:
+        raise not_a_trajectory(path, str(exc) or "empty file") from None
     if data.shape[0] < 2 or data.shape[1] != len(header):
-        raise ValueError(f"{data.shape[0]} data rows of {data.shape[1]} columns under a header of {len(header)}")
+        raise not_a_trajectory(path, f"{data.shape[0]} data rows of {data.shape[1]} columns under a header of {len(header)}")
     return {name: data[:, i] for i, name in enumerate(header)}
+
+
+def columns(cols: dict, names, path) -> list:
+    """The named columns of :func:`read_csv`'s ``cols``; a missing one is named in the error."""
+    missing = [n for n in names if n not in cols]
+    if missing:
+        raise not_a_trajectory(path, f"no column {', '.join(missing)}")
+    return [cols[n] for n in names]
 
 
 def _quat_to_matrix(q: np.ndarray) -> np.ndarray:
@@ -266,10 +287,9 @@ def samples_from_csv(path) -> Samples:
     at the ends would report accelerations of order j dt that the motion does not have).
     A last interval shorter than 1 % of the period is merged into the one before it.
     """
-    cols = read_csv(path)
-    t = cols["t"]
-    p = np.column_stack([cols["x"], cols["y"], cols["z"]])
-    q = np.column_stack([cols["qw"], cols["qx"], cols["qy"], cols["qz"]])
+    t, x, y, z, qw, qx, qy, qz = columns(read_csv(path), ("t", "x", "y", "z", "qw", "qx", "qy", "qz"), path)
+    p = np.column_stack([x, y, z])
+    q = np.column_stack([qw, qx, qy, qz])
     if t.size >= 3 and (t[-1] - t[-2]) < 0.01 * (t[1] - t[0]):
         t, p, q = np.delete(t, -2), np.delete(p, -2, axis=0), np.delete(q, -2, axis=0)
     n_pad = 4

@@ -354,13 +354,13 @@ def _write_outputs(args, result, task: Task, samples) -> None:
 
 
 def _check_robot_csv(args, task: Task):
-    from .check import CheckReport, check_csv, read_csv
+    from .check import CheckReport, check_csv, columns, read_csv
     from .planners.robot_optimal import LINE_TOL
     from .robot.check import check_joint_samples
     from .robot.panda import load_panda
 
     cols = read_csv(args.file)
-    q = np.column_stack([cols[f"q{j}"] for j in range(1, 8)])
+    q = np.column_stack(columns(cols, [f"q{j}" for j in range(1, 8)], args.file))
     start = np.array([cols["x"][0], cols["y"][0], cols["z"][0]])
     if args.start is not None and np.linalg.norm(start - np.array(args.start)) > LINE_TOL:
         raise InvalidInput(f"--start {args.start} is not where FILE.csv starts ({np.round(start, 6).tolist()})")
@@ -404,12 +404,13 @@ def _cmd_verify(args) -> int:
         smp = samples_from_csv(args.file)
         robot = None
         if args.robot is not None:
-            from .check import read_csv
+            from .check import columns, read_csv
             from .robot.panda import load_panda
 
-            cols = read_csv(args.file)
-            smp.q = np.column_stack([cols[f"q{j}"] for j in range(1, 8)])
+            smp.q = np.column_stack(columns(read_csv(args.file), [f"q{j}" for j in range(1, 8)], args.file))
             robot = load_panda(body, args.tray_offset)
+    except InvalidInput:
+        raise
     except (ValueError, KeyError, IndexError, StopIteration) as exc:
         raise InvalidInput(f"FILE.csv {args.file!r} is not a toptray trajectory CSV ({exc})") from None
     rep = _replay(smp, body, robot)
@@ -432,6 +433,8 @@ def _cmd_check(args) -> int:
             report = check_csv(args.file, task)
         else:
             report = _check_robot_csv(args, task)
+    except InvalidInput:
+        raise
     except (ValueError, KeyError, IndexError, StopIteration) as exc:
         raise InvalidInput(f"FILE.csv {args.file!r} is not a toptray trajectory CSV ({exc})") from None
     if args.json:
