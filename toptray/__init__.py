@@ -4,8 +4,13 @@ Typical use::
 
     import toptray
     task = toptray.paper_task()                     # the seed paper's experiment
-    result = toptray.plan(task, method="paper")     # or "scurve"
+    result = toptray.plan(task)                     # method "optimal"; or "paper", "scurve"
+    print(result.status, result.duration, result.check.summary())
     result.trajectory.to_csv("plan.csv")            # 1 kHz samples
+    arm = toptray.plan(task, robot="panda")         # the Franka Panda's joint-space plan
+
+Bad values are :class:`InvalidInput` naming them; every returned trajectory has passed the
+independent 1 kHz check (``result.check``), or its ``status`` says why not.
 """
 
 from .api import METHODS, plan
