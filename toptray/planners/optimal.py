@@ -372,8 +372,12 @@ def plan_optimal(
     ``info["mesh_refined"]`` then names both meshes and the first mesh's duration, and
     ``info["rounds"]`` lists the solves of both (each round with its ``N``). Returns
     (trajectory, info); ``time_limit`` None: no limit."""
-    time_limit = options.time_limit(time_limit)
+    options.choice("solver", solver, ("ipopt", "fatrop"))
+    options.choice("warm start", warm_start, ("paper", "scurve", "cold"))
+    N, interior = options.integer("mesh size N", N, 2), options.integer("interior points", interior, 0)
     max_rounds = options.integer("max rounds", max_rounds, 0)
+    iteration_budget = options.integer("iteration budget", iteration_budget, 1)
+    time_limit = options.time_limit(time_limit)
     tilt, roll, refine = (options.flag(n, v) for n, v in (("tilt", tilt), ("roll", roll), ("refine", refine)))
     t0 = time.monotonic()
     traj, info, slower = _plan_on_mesh(task, N, interior, solver, warm_start, tilt, roll, max_rounds, time_limit,
@@ -413,12 +417,8 @@ def plan_optimal(
 
 def _plan_on_mesh(task: Task, N: int, interior: int, solver: str, warm_start: str, tilt: bool, roll: bool,
                   max_rounds: int, time_limit: float, iteration_budget: int):
-    """:func:`plan_optimal` on one mesh: (trajectory, info, slower than the analytic bar)."""
-    options.choice("solver", solver, ("ipopt", "fatrop"))
-    options.choice("warm start", warm_start, ("paper", "scurve", "cold"))
-    N = options.integer("mesh size N", N, 2)
-    interior = options.integer("interior points", interior, 0)
-    iteration_budget = options.integer("iteration budget", iteration_budget, 1)
+    """:func:`plan_optimal` on one mesh (its options checked there): (trajectory, info, slower
+    than the analytic bar)."""
     budget = Budget(time_limit, iteration_budget)
     ocp = get_ocp(N, interior, solver)
     scurve_plan = plan_scurve(task)
