@@ -241,7 +241,7 @@ def read_csv(path) -> dict:
     """Columns of an exported trajectory CSV as float arrays keyed by header name.
     :class:`~toptray.errors.InvalidInput` if the file does not exist or is not such a CSV."""
     if not isinstance(path, (str, os.PathLike)) or not os.path.isfile(path):
-        raise InvalidInput(f"FILE.csv {path if not isinstance(path, os.PathLike) else str(path)!r} does not exist")
+        raise InvalidInput(f"FILE.csv {str(path) if isinstance(path, os.PathLike) else path!r} does not exist")
     import warnings
 
     try:

@@ -361,7 +361,7 @@ def _check_robot_csv(args, task: Task):
 
     cols = read_csv(args.file)
     q = np.column_stack(columns(cols, [f"q{j}" for j in range(1, 8)], args.file))
-    start = np.array([cols["x"][0], cols["y"][0], cols["z"][0]])
+    start = np.array([c[0] for c in columns(cols, ("x", "y", "z"), args.file)])
     if args.start is not None and np.linalg.norm(start - np.array(args.start)) > LINE_TOL:
         raise InvalidInput(f"--start {args.start} is not where FILE.csv starts ({np.round(start, 6).tolist()})")
     task = task.replace(start=start)
@@ -398,8 +398,6 @@ def _cmd_verify(args) -> int:
     from .check import samples_from_csv
 
     body = Cylinder(args.radius, args.height, args.mass, args.friction)
-    if not os.path.isfile(args.file):
-        raise InvalidInput(f"FILE.csv {args.file!r} does not exist")
     try:
         smp = samples_from_csv(args.file)
         robot = None
@@ -426,8 +424,6 @@ def _cmd_check(args) -> int:
     from .check import check_csv
 
     task = _task_from(args)
-    if not os.path.isfile(args.file):
-        raise InvalidInput(f"FILE.csv {args.file!r} does not exist")
     try:
         if args.robot is None:
             report = check_csv(args.file, task)
