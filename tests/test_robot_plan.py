@@ -259,7 +259,7 @@ def test_compiled_derivatives_equal_the_stagewise_ones_and_load_from_the_cache(t
 
     monkeypatch.setenv("TOPTRAY_CACHE", str(tmp_path))
     rob = load_panda(Cylinder(0.008, 0.2))
-    # interior=0: the smallest stage functions (node rows only), the quickest compile (~40 s)
+    # interior=0: the smallest stage functions (node rows only), the quickest compile (~20 s)
     ref = RobotOCP(rob, N=2, interior=0, n_cruise=1, derivatives="stagewise")
     fresh = RobotOCP(rob, N=2, interior=0, n_cruise=1, derivatives="compiled")
     assert len(list(tmp_path.glob("*.so"))) == 2

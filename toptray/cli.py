@@ -142,7 +142,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="distance of the object's base centre above the flange along its axis [m] (default 0.05)")
     g.add_argument("--compile", action="store_true",
                    help="evaluate the robot NLP's stage derivatives as compiled C (needs a C compiler; the first plan for "
-                   "a tray offset compiles for about a minute and a half, later ones (any object) load from $TOPTRAY_CACHE or "
+                   "a tray offset compiles for about 40 s, later ones (any object) load from $TOPTRAY_CACHE or "
                    "~/.cache/toptray)")
 
     pc = sub.add_parser("check", help="check a trajectory CSV independently (finite differences of its poses)",

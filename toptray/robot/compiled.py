@@ -3,10 +3,12 @@
 The robot NLP's stage Hessian and stage Jacobian (:mod:`toptray.robot.ocp`) are large SX
 graphs (~430k and ~120k instructions for the Panda) that IPOPT evaluates for every stage at
 every iteration. Compiled with ``cc -O1`` they run 3x and 6x faster than CasADi's virtual
-machine (measured on the paper's experiment), but compiling takes about a minute and a half,
+machine (measured on the paper's experiment), but compiling takes 40-70 s (see NATIVE_FLAGS),
 so the shared libraries are kept in a cache folder, named by a hash of their C source, the
-compiler flags and the CasADi version: the same robot, tray offset and mesh shape compile once
-(the object on the tray is a parameter of the NLP).
+compiler flags, the CasADi version and, where the code is built for this CPU's instruction set
+(:data:`NATIVE_FLAGS`), the CPU's identity: the same robot, tray offset and mesh shape compile
+once per CPU type (the object on the tray is a parameter of the NLP), and a library built for
+one CPU is never loaded on another that shares the cache folder.
 
 Cache folder: ``$TOPTRAY_CACHE`` or ``~/.cache/toptray``. Compiler: ``$CC`` or ``cc``.
 """
@@ -23,8 +25,16 @@ from pathlib import Path
 import casadi as ca
 
 #: compiler flags: -O1 is 3x faster than CasADi's VM on the stage Hessian; -O0 compiles in a
-#: fifth of the time but runs no faster than the VM; -O2 and above compile much longer
+#: fifth of the time but runs no faster than the VM; -O2 and above compile much longer (-O2 had
+#: not finished after 10 minutes)
 FLAGS = ("-O1", "-shared", "-fPIC")
+#: tried first where the CPU can be identified (:func:`cpu_identity`): code for this CPU's
+#: instruction set. Measured on the paper's experiment (Xeon with AVX-512, -O1): the stage
+#: Hessian 0.569 -> 0.489 ms per stage, the robot NLP 2.02 -> 1.90 s (medians of 4, interleaved),
+#: the same iterates and T* to the last digit; -mtune=native alone gained nothing (0.595 ms),
+#: -mavx2 -mfma 0.563 ms; compiling the paper experiment's two functions took 37 s instead of
+#: 68 s. A compiler that rejects the flag compiles without it.
+NATIVE_FLAGS = ("-march=native",)
 
 
 class CompileError(RuntimeError):
@@ -33,6 +43,28 @@ class CompileError(RuntimeError):
 
 def cache_dir() -> Path:
     return Path(os.environ.get("TOPTRAY_CACHE") or Path.home() / ".cache" / "toptray")
+
+
+def cpu_identity() -> str | None:
+    """The CPU's model and instruction-set flags (of the first processor in /proc/cpuinfo), or
+    None where they cannot be read (then no library is built for the CPU's own instruction set)."""
+    try:
+        text = Path("/proc/cpuinfo").read_text(errors="replace")
+    except OSError:
+        return None
+    first = text.split("\n\n", 1)[0]
+    keys = ("vendor_id", "model name", "flags", "Features", "CPU implementer", "CPU part")  # x86, Arm
+    lines = sorted(line.strip() for line in first.splitlines() if line.split(":", 1)[0].strip() in keys)
+    return "\n".join(lines) or None
+
+
+def library_name(fn_name: str, source: bytes, cpu: str | None) -> str:
+    """The cache file of a function compiled from ``source``: a hash of the source, the flags,
+    the CasADi version and the CPU (``None``: the portable build)."""
+    key = source + " ".join(FLAGS).encode() + ca.__version__.encode()
+    if cpu is not None:
+        key += " ".join(NATIVE_FLAGS).encode() + cpu.encode()
+    return f"{fn_name}_{hashlib.sha256(key).hexdigest()[:20]}.so"
 
 
 def _source(fn: ca.Function, folder: str) -> Path:
@@ -49,27 +81,36 @@ def compiled(functions: list[ca.Function]) -> list[ca.Function]:
     folder = cache_dir()
     folder.mkdir(parents=True, exist_ok=True)
     cc = os.environ.get("CC", "cc")
+    cpu = cpu_identity()
+    native = NATIVE_FLAGS if cpu is not None else ()
     libraries, jobs = [], []
     with tempfile.TemporaryDirectory(dir=folder) as tmp:
         for fn in functions:
             src = _source(fn, tmp)
-            digest = hashlib.sha256(src.read_bytes() + " ".join(FLAGS).encode() + ca.__version__.encode()).hexdigest()[:20]
-            lib = folder / f"{fn.name()}_{digest}.so"
+            lib = folder / library_name(fn.name(), src.read_bytes(), cpu)
             libraries.append(lib)
             if not lib.exists():
                 part = Path(tmp) / lib.name
-                try:
-                    proc = subprocess.Popen([cc, *FLAGS, str(src), "-o", str(part)], stdout=subprocess.DEVNULL,
-                                            stderr=subprocess.PIPE, text=True)
-                except OSError as exc:
-                    raise CompileError(f"no C compiler {cc!r} ({exc})") from exc
-                jobs.append((proc, part, lib))
+                jobs.append((_start(cc, [*native, *FLAGS], src, part), src, part, lib))
         if jobs:
-            print(f"toptray: compiling {', '.join(lib.name for _, _, lib in jobs)} into {folder} "
-                  "(about a minute and a half, once)", file=sys.stderr, flush=True)
-        for proc, part, lib in jobs:
+            print(f"toptray: compiling {', '.join(lib.name for *_, lib in jobs)} into {folder} "
+                  "(about a minute, once)", file=sys.stderr, flush=True)
+        for proc, src, part, lib in jobs:
             _, err = proc.communicate()
+            if proc.returncode != 0 and native:
+                # a compiler without -march=native (or not for this CPU): the portable build,
+                # still under the CPU's name (it runs on this CPU)
+                proc = _start(cc, list(FLAGS), src, part)
+                _, err = proc.communicate()
             if proc.returncode != 0:
                 raise CompileError(f"{cc} failed on {lib.name}: {err.strip()[:200]}")
             os.replace(part, lib)  # atomic: a concurrent planner sees the whole library or none
     return [ca.external(fn.name(), str(lib)) for fn, lib in zip(functions, libraries)]
+
+
+def _start(cc: str, flags: list, src: Path, out: Path) -> subprocess.Popen:
+    try:
+        return subprocess.Popen([cc, *flags, str(src), "-o", str(out)], stdout=subprocess.DEVNULL,
+                                stderr=subprocess.PIPE, text=True)
+    except OSError as exc:
+        raise CompileError(f"no C compiler {cc!r} ({exc})") from exc

@@ -1,0 +1,83 @@
+"""The compiled-function cache (toptray.robot.compiled): built for this CPU where it can be
+identified, never loaded on another CPU, portable where the compiler refuses -march=native.
+
+The compiler is the system's ``cc`` behind a logging wrapper script, so that the tests see the
+flags of every call; the function compiled is a tiny one (x * x), which compiles in well under a
+second."""
+
+from __future__ import annotations
+
+import os
+import shutil
+import stat
+
+import casadi as ca
+import pytest
+
+from toptray.robot import compiled as comp
+
+pytestmark = pytest.mark.skipif(shutil.which("cc") is None, reason="no C compiler on this machine")
+
+
+def _wrapper(tmp_path, refuse_native: bool):
+    """A compiler that logs its arguments (one call per line) and calls cc; with
+    ``refuse_native`` it fails, as a compiler without the flag would, when given -march=native."""
+    log = tmp_path / "cc.log"
+    script = tmp_path / "fake-cc"
+    refuse = 'case " $* " in *" -march=native "*) echo "unsupported -march=native" >&2; exit 1;; esac\n' if refuse_native else ""
+    script.write_text(f'#!/bin/sh\necho "$*" >> "{log}"\n{refuse}exec {shutil.which("cc")} "$@"\n')
+    script.chmod(script.stat().st_mode | stat.S_IXUSR)
+    return script, log
+
+
+def _square():
+    x = ca.SX.sym("x")
+    return ca.Function("square", [x], [x * x])
+
+
+@pytest.fixture
+def cache(tmp_path, monkeypatch):
+    folder = tmp_path / "cache"
+    monkeypatch.setenv("TOPTRAY_CACHE", str(folder))
+    return folder
+
+
+def test_the_cache_key_names_the_cpu():
+    src = b"int f(void) { return 1; }"
+    a, b = comp.library_name("f", src, "flags: avx2"), comp.library_name("f", src, "flags: avx512f")
+    portable = comp.library_name("f", src, None)
+    assert len({a, b, portable}) == 3  # a library built for one CPU is never found by another
+    assert comp.library_name("f", src, "flags: avx2") == a  # and found again by the same one
+
+
+@pytest.mark.parametrize("cpu", ["flags: test-cpu", None])
+def test_native_code_only_where_the_cpu_is_known(tmp_path, cache, monkeypatch, cpu):
+    cc, log = _wrapper(tmp_path, refuse_native=False)
+    monkeypatch.setenv("CC", str(cc))
+    monkeypatch.setattr(comp, "cpu_identity", lambda: cpu)
+    (fn,) = comp.compiled([_square()])
+    assert float(fn(3.0)) == 9.0
+    calls = log.read_text().splitlines()
+    assert len(calls) == 1
+    assert ("-march=native" in calls[0].split()) == (cpu is not None)
+    assert [p.name for p in cache.glob("*.so")] == [comp.library_name("square", _source_bytes(tmp_path), cpu)]
+
+
+def test_a_compiler_without_native_code_builds_the_portable_library(tmp_path, cache, monkeypatch):
+    cc, log = _wrapper(tmp_path, refuse_native=True)
+    monkeypatch.setenv("CC", str(cc))
+    monkeypatch.setattr(comp, "cpu_identity", lambda: "flags: test-cpu")
+    (fn,) = comp.compiled([_square()])
+    assert float(fn(-4.0)) == 16.0
+    calls = [c.split() for c in log.read_text().splitlines()]
+    assert len(calls) == 2 and "-march=native" in calls[0] and "-march=native" not in calls[1]
+    # loaded from the cache afterwards: no compiler call
+    monkeypatch.setenv("CC", str(tmp_path / "no-such-compiler"))
+    (again,) = comp.compiled([_square()])
+    assert float(again(2.0)) == 4.0 and len(log.read_text().splitlines()) == 2
+
+
+def _source_bytes(tmp_path) -> bytes:
+    folder = tmp_path / "src"
+    os.makedirs(folder, exist_ok=True)
+    return comp._source(_square(), str(folder)).read_bytes()
