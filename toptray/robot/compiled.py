@@ -109,6 +109,8 @@ def compiled(functions: list[ca.Function]) -> list[ca.Function]:
 
 
 def _start(cc: str, flags: list, src: Path, out: Path) -> subprocess.Popen:
+    """The compiler process building ``out`` from ``src``; :class:`CompileError` if ``cc``
+    cannot be started."""
     try:
         return subprocess.Popen([cc, *flags, str(src), "-o", str(out)], stdout=subprocess.DEVNULL,
                                 stderr=subprocess.PIPE, text=True)
