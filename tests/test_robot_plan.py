@@ -1,6 +1,7 @@
 """Robot-level plans of the Panda: the CLI contract with --robot, checks at 1 kHz, failures."""
 
 import json
+import re
 
 import numpy as np
 import pytest
@@ -378,12 +379,14 @@ def test_robot_plan_restarts_from_the_other_tray_level_start_when_no_try_converg
 
 
 def test_robot_time_limit_spent_in_the_warm_start_exit_3_and_nothing_written(tmp_path, capsys):
-    """A time limit that runs out in the tray-level plans of the warm start: the robot NLP is
-    never started, the plan fails saying so (exit 3, one line) and no file is written."""
+    """A time limit that runs out before the robot NLP is started (in its build or the tray-level
+    plans of the warm start): the plan fails saying so and where the time went (exit 3, one
+    line), and no file is written."""
     out_csv = tmp_path / "robot.csv"
     code, out, err = run(["plan", "--robot", "panda", "--time-limit", "0.001", "--out", str(out_csv)], capsys)
     assert code == 3
     assert "0.001 s time limit ran out before the robot NLP was solved" in err and err.count("\n") == 1
+    assert re.search(r"building the NLP took \d+\.\d\d s, the tray-level plans of its warm start \d+\.\d\d s\)", err), err
     assert not out_csv.exists()
 
 
