@@ -7,7 +7,6 @@ second."""
 
 from __future__ import annotations
 
-import os
 import shutil
 import stat
 
@@ -43,7 +42,7 @@ def cache(tmp_path, monkeypatch):
 
 
 def test_the_cache_key_names_the_cpu():
-    src = b"int f(void) { return 1; }"
+    src = _square().serialize().encode()
     a, b = comp.library_name("f", src, "flags: avx2"), comp.library_name("f", src, "flags: avx512f")
     portable = comp.library_name("f", src, None)
     assert len({a, b, portable}) == 3  # a library built for one CPU is never found by another
@@ -60,7 +59,7 @@ def test_native_code_only_where_the_cpu_is_known(tmp_path, cache, monkeypatch, c
     calls = log.read_text().splitlines()
     assert len(calls) == 1
     assert ("-march=native" in calls[0].split()) == (cpu is not None)
-    assert [p.name for p in cache.glob("*.so")] == [comp.library_name("square", _source_bytes(tmp_path), cpu)]
+    assert [p.name for p in cache.glob("*.so")] == [comp.library_name("square", _square().serialize().encode(), cpu)]
 
 
 def test_a_compiler_without_native_code_builds_the_portable_library(tmp_path, cache, monkeypatch):
@@ -75,9 +74,3 @@ def test_a_compiler_without_native_code_builds_the_portable_library(tmp_path, ca
     monkeypatch.setenv("CC", str(tmp_path / "no-such-compiler"))
     (again,) = comp.compiled([_square()])
     assert float(again(2.0)) == 4.0 and len(log.read_text().splitlines()) == 2
-
-
-def _source_bytes(tmp_path) -> bytes:
-    folder = tmp_path / "src"
-    os.makedirs(folder, exist_ok=True)
-    return comp._source(_square(), str(folder)).read_bytes()

@@ -4,8 +4,10 @@ The robot NLP's stage Hessian and stage Jacobian (:mod:`toptray.robot.ocp`) are 
 graphs (~430k and ~120k instructions for the Panda) that IPOPT evaluates for every stage at
 every iteration. Compiled with ``cc -O1`` they run 3x and 6x faster than CasADi's virtual
 machine (measured on the paper's experiment), but compiling takes 40-70 s (see NATIVE_FLAGS),
-so the shared libraries are kept in a cache folder, named by a hash of their C source, the
-compiler flags, the CasADi version and, where the code is built for this CPU's instruction set
+so the shared libraries are kept in a cache folder, named by a hash of the functions'
+expression graphs (CasADi's ``Function.serialize``: 0.5 s for the two, where generating their
+C source takes 1.25 s, which a plan that finds them cached no longer spends), the compiler
+flags, the CasADi version and, where the code is built for this CPU's instruction set
 (:data:`NATIVE_FLAGS`), the CPU's identity: the same robot, tray offset and mesh shape compile
 once per CPU type (the object on the tray is a parameter of the NLP), and a library built for
 one CPU is never loaded on another that shares the cache folder.
@@ -58,10 +60,10 @@ def cpu_identity() -> str | None:
     return "\n".join(lines) or None
 
 
-def library_name(fn_name: str, source: bytes, cpu: str | None) -> str:
-    """The cache file of a function compiled from ``source``: a hash of the source, the flags,
-    the CasADi version and the CPU (``None``: the portable build)."""
-    key = source + " ".join(FLAGS).encode() + ca.__version__.encode()
+def library_name(fn_name: str, graph: bytes, cpu: str | None) -> str:
+    """The cache file of a function whose serialized expression graph is ``graph``: a hash of
+    the graph, the flags, the CasADi version and the CPU (``None``: the portable build)."""
+    key = graph + " ".join(FLAGS).encode() + ca.__version__.encode()
     if cpu is not None:
         key += " ".join(NATIVE_FLAGS).encode() + cpu.encode()
     return f"{fn_name}_{hashlib.sha256(key).hexdigest()[:20]}.so"
@@ -86,10 +88,10 @@ def compiled(functions: list[ca.Function]) -> list[ca.Function]:
     libraries, jobs = [], []
     with tempfile.TemporaryDirectory(dir=folder) as tmp:
         for fn in functions:
-            src = _source(fn, tmp)
-            lib = folder / library_name(fn.name(), src.read_bytes(), cpu)
+            lib = folder / library_name(fn.name(), fn.serialize().encode(), cpu)
             libraries.append(lib)
             if not lib.exists():
+                src = _source(fn, tmp)
                 part = Path(tmp) / lib.name
                 jobs.append((_start(cc, [*native, *FLAGS], src, part), src, part, lib))
         if jobs:
