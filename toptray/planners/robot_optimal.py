@@ -414,7 +414,7 @@ def plan_robot(task: Task, *, robot="panda", start_q=None, tray_offset: float = 
     task = task.replace(start=p0)
     reachability(rob, task, q0)
 
-    t_build = time.monotonic()
+    t0 = time.monotonic()
     try:
         ocp = get_robot_ocp(tray_offset, N, interior, n_cruise, solver, "compiled" if compile else "stagewise")
     except CompileError as exc:
@@ -425,8 +425,8 @@ def plan_robot(task: Task, *, robot="panda", start_q=None, tray_offset: float = 
     # guess failed (1000, 175, 1000 iterations) while the `scurve` start's tray-level optimum,
     # equal to 1e-9 s, gave a guess from which the first try converged in 292 iterations.
     # The tries of LAST_RESORT are made only once every start has failed the others.
-    t_build = time.monotonic() - t_build  # (0 when this process built the NLP before)
-    t_guess = time.monotonic()
+    t_build = time.monotonic() - t0  # (about 0 when this process built the NLP before)
+    t0 = time.monotonic()
     starts = [warm_start] + ([s for s in ("paper", "scurve") if s != warm_start] if warm_start != "cold" else [])
     passes = [p for p in (tuple(a for a in ROBOT_ATTEMPTS if a not in LAST_RESORT),
                           tuple(a for a in ROBOT_ATTEMPTS if a in LAST_RESORT)) if p]
@@ -453,7 +453,7 @@ def plan_robot(task: Task, *, robot="panda", start_q=None, tray_offset: float = 
     time_up = budget.out_of_time
     if out is None:
         # where the time went: the NLP's build (the first plan of a shape in a process) counts
-        t_guess = time.monotonic() - t_guess
+        t_guess = time.monotonic() - t0
         raise SolverFailed(f"the {time_limit:g} s time limit ran out before the robot NLP was solved (building the NLP "
                            f"took {t_build:.2f} s, the tray-level plans of its warm start {t_guess:.2f} s)",
                            {"robot": "panda", "time_limit": time_limit, "time_limit_reached": True, "rounds": [],
