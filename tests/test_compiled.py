@@ -74,3 +74,23 @@ def test_a_compiler_without_native_code_builds_the_portable_library(tmp_path, ca
     monkeypatch.setenv("CC", str(tmp_path / "no-such-compiler"))
     (again,) = comp.compiled([_square()])
     assert float(again(2.0)) == 4.0 and len(log.read_text().splitlines()) == 2
+
+
+def test_a_cached_library_is_loaded_without_building_its_function(tmp_path, cache, monkeypatch):
+    """cached_or_compiled: the key stands for the function, so a cache hit neither builds the
+    function (build() is not called) nor compiles; another key builds and compiles again."""
+    cc, log = _wrapper(tmp_path, refuse_native=False)
+    monkeypatch.setenv("CC", str(cc))
+    built = []
+
+    def build():
+        built.append(1)
+        return [_square()]
+
+    comp.cached_or_compiled(["square"], [b"key 1"], build)
+    (again,) = comp.cached_or_compiled(["square"], [b"key 1"], build)
+    assert float(again(5.0)) == 25.0 and built == [1] and len(log.read_text().splitlines()) == 1
+    comp.cached_or_compiled(["square"], [b"key 2"], build)
+    assert built == [1, 1] and len(log.read_text().splitlines()) == 2
+    with pytest.raises(ValueError, match="square"):  # build() must make the functions named
+        comp.cached_or_compiled(["cube"], [b"key 3"], build)

@@ -300,7 +300,7 @@ def test_cli_compile_flag_reaches_the_robot_nlp(monkeypatch, capsys):
     import toptray.robot.ocp as robot_ocp
 
     calls = []
-    monkeypatch.setattr(robot_ocp, "compiled", lambda fns: calls.append([f.name() for f in fns]) or list(fns))
+    monkeypatch.setattr(robot_ocp, "cached_or_compiled", lambda names, keys, build: calls.append(list(names)) or build())
     robot_ocp.get_robot_ocp.cache_clear()
     try:
         code, out, err = run(["plan", "--robot", "panda", "--compile", "--json"], capsys)

@@ -4,10 +4,11 @@ The robot NLP's stage Hessian and stage Jacobian (:mod:`toptray.robot.ocp`) are 
 graphs (~430k and ~120k instructions for the Panda) that IPOPT evaluates for every stage at
 every iteration. Compiled with ``cc -O1`` they run 3x and 6x faster than CasADi's virtual
 machine (measured on the paper's experiment), but compiling takes 40-70 s (see NATIVE_FLAGS),
-so the shared libraries are kept in a cache folder, named by a hash of the functions'
-expression graphs (CasADi's ``Function.serialize``: 0.5 s for the two, where generating their
-C source takes 1.25 s, which a plan that finds them cached no longer spends), the compiler
-flags, the CasADi version and, where the code is built for this CPU's instruction set
+so the shared libraries are kept in a cache folder, named by a hash of what determines the
+functions (for the robot NLP the serialized stage functions they are derived from and the code
+deriving them, :func:`toptray.robot.ocp.derivation_key`: a plan that finds them cached builds
+neither their expression graphs, 0.3 s, nor their C source, 1.25 s), the compiler flags, the
+CasADi version and, where the code is built for this CPU's instruction set
 (:data:`NATIVE_FLAGS`), the CPU's identity: the same robot, tray offset and mesh shape compile
 once per CPU type (the object on the tray is a parameter of the NLP), and a library built for
 one CPU is never loaded on another that shares the cache folder.
@@ -77,19 +78,33 @@ def _source(fn: ca.Function, folder: str) -> Path:
 
 
 def compiled(functions: list[ca.Function]) -> list[ca.Function]:
-    """The same functions, evaluated by compiled code: loaded from the cache, or compiled into
-    it first (in parallel, one compiler process per function; one line on stderr says so).
-    Raises :class:`CompileError`."""
+    """The same functions, evaluated by compiled code: loaded from the cache (each named by its
+    own serialized graph), or compiled into it first (in parallel, one compiler process per
+    function; one line on stderr says so). Raises :class:`CompileError`."""
+    return cached_or_compiled([fn.name() for fn in functions], [fn.serialize().encode() for fn in functions],
+                              lambda: functions)
+
+
+def cached_or_compiled(names: list[str], keys: list[bytes], build) -> list[ca.Function]:
+    """The compiled functions ``names``, each fully determined by its ``keys`` entry (bytes: the
+    serialized graph, or whatever the graph is made from), loaded from the cache; should one of
+    them be missing, ``build()`` makes the functions (the same names, in order) and they are
+    compiled into the cache first. So a plan that finds them cached does not build their
+    expression graphs at all. Raises :class:`CompileError`."""
     folder = cache_dir()
     folder.mkdir(parents=True, exist_ok=True)
     cc = os.environ.get("CC", "cc")
     cpu = cpu_identity()
     native = NATIVE_FLAGS if cpu is not None else ()
-    libraries, jobs = [], []
+    libraries = [folder / library_name(name, key, cpu) for name, key in zip(names, keys)]
+    if all(lib.exists() for lib in libraries):
+        return [ca.external(name, str(lib)) for name, lib in zip(names, libraries)]
+    functions = build()
+    if [fn.name() for fn in functions] != list(names):
+        raise ValueError(f"build() made {[fn.name() for fn in functions]}, not {list(names)}")
+    jobs = []
     with tempfile.TemporaryDirectory(dir=folder) as tmp:
-        for fn in functions:
-            lib = folder / library_name(fn.name(), fn.serialize().encode(), cpu)
-            libraries.append(lib)
+        for fn, lib in zip(functions, libraries):
             if not lib.exists():
                 src = _source(fn, tmp)
                 part = Path(tmp) / lib.name
@@ -107,7 +122,7 @@ def compiled(functions: list[ca.Function]) -> list[ca.Function]:
             if proc.returncode != 0:
                 raise CompileError(f"{cc} failed on {lib.name}: {err.strip()[:200]}")
             os.replace(part, lib)  # atomic: a concurrent planner sees the whole library or none
-    return [ca.external(fn.name(), str(lib)) for fn, lib in zip(functions, libraries)]
+    return [ca.external(name, str(lib)) for name, lib in zip(names, libraries)]
 
 
 def _start(cc: str, flags: list, src: Path, out: Path) -> subprocess.Popen:

@@ -49,6 +49,7 @@ compiled to machine code (:mod:`toptray.robot.compiled`, cached on disk).
 from __future__ import annotations
 
 import functools
+import inspect
 import time
 
 import casadi as ca
@@ -59,7 +60,7 @@ from ..model import Cylinder
 from ..ocp import ROBUST_OPTIONS, WARM_START_OPTIONS, converged, scaled_solve, solver_variant
 from ..physics import contact_state
 from .casadi_dynamics import robot_functions
-from .compiled import compiled
+from .compiled import cached_or_compiled
 
 #: IPOPT options of the robot's tightening rounds: the tray-level primal-dual warm start with the
 #: variables, slacks and multipliers pushed 1e-3 (not 1e-8) into their bounds. A tightening round
@@ -127,6 +128,31 @@ REG_ROBOT = 1e-7
 
 
 def stage_derivatives(step, stage_path, final, reg: float) -> dict:
+    """:func:`stage_part_derivatives` and :func:`final_derivatives` in one dict."""
+    return {**stage_part_derivatives(step, stage_path, reg), **final_derivatives(final)}
+
+
+def derivation_key(step, stage_path, reg: float) -> bytes:
+    """What determines :func:`stage_part_derivatives`' functions: the serialized stage functions
+    (6 ms; the derived Hessian's serialization takes 0.4 s), ``reg``, the code deriving them and
+    CasADi's version (with :func:`~toptray.robot.compiled.library_name`), the cache key of
+    their compiled libraries."""
+    return (step.serialize() + stage_path.serialize() + repr(float(reg))
+            + inspect.getsource(stage_part_derivatives)).encode()
+
+
+def final_derivatives(final) -> dict:
+    """The last state's pieces of the NLP's derivatives (see :func:`stage_part_derivatives`):
+    {"final_hess": (x, P, lam_end) -> upper triangle, "final_jac": (x, P) -> Jacobian in x}."""
+    xs, P = ca.SX.sym("x", final.size1_in(0)), ca.SX.sym("P", final.size1_in(1))
+    lam_end = ca.SX.sym("le", final.size1_out(0))
+    return {
+        "final_hess": ca.Function("final_hess", [xs, P, lam_end], [ca.triu(ca.hessian(ca.dot(lam_end, final(xs, P)), xs)[0])]),
+        "final_jac": ca.Function("final_jac", [xs, P], [ca.jacobian(final(xs, P), xs)]),
+    }
+
+
+def stage_part_derivatives(step, stage_path, reg: float) -> dict:
     r"""The per-stage pieces of the NLP's derivatives, as SX functions of one stage.
 
     Stage k's variables z_k = (x_k, u_k) are contiguous in the stage-wise vector w and enter only
@@ -145,22 +171,19 @@ def stage_derivatives(step, stage_path, final, reg: float) -> dict:
     in x_{k+1} for stage k's rows, d final/dx_K for the last ones.
 
     Returns {"stage_hess": (x, u, P, lam_gap, lam_path, sigma) -> upper triangle,
-    "final_hess": (x, P, lam_end) -> upper triangle, "stage_jac": (x, u, P) -> Jacobian in z,
-    "final_jac": (x, P) -> Jacobian in x}."""
+    "stage_jac": (x, u, P) -> Jacobian in z}; the last state's pieces are
+    :func:`final_derivatives`."""
     nxs, nus = step.size1_in(0), step.size1_in(1)
     n_path, npar = stage_path.size1_out(0), step.size1_in(2)
     xs, us, P = ca.SX.sym("x", nxs), ca.SX.sym("u", nus), ca.SX.sym("P", npar)
     lam_gap, lam_path, sigma = ca.SX.sym("lg", nxs), ca.SX.sym("lp", n_path), ca.SX.sym("sigma")
-    lam_end = ca.SX.sym("le", final.size1_out(0))
     z = ca.vertcat(xs, us)
     lag = (-ca.dot(lam_gap, step(xs, us, P)) + ca.dot(lam_path, stage_path(xs, us, P))
            + sigma * reg * ca.sumsqr(us[:nus - 1]))
     return {
         "stage_hess": ca.Function("stage_hess", [xs, us, P, lam_gap, lam_path, sigma], [ca.triu(ca.hessian(lag, z)[0])]),
-        "final_hess": ca.Function("final_hess", [xs, P, lam_end], [ca.triu(ca.hessian(ca.dot(lam_end, final(xs, P)), xs)[0])]),
         "stage_jac": ca.Function("stage_jac", [xs, us, P], [ca.vertcat(-ca.jacobian(step(xs, us, P), z),
                                                                        ca.jacobian(stage_path(xs, us, P), z))]),
-        "final_jac": ca.Function("final_jac", [xs, P], [ca.jacobian(final(xs, P), xs)]),
     }
 
 
@@ -329,9 +352,15 @@ class RobotOCP:
                     # stops a solve between iterations at the plan's time limit (solve(time_left=...))
                     "iteration_callback": self._deadline}
             if derivatives != "auto":
-                d = stage_derivatives(step, stage_path, final, REG_ROBOT)
                 if derivatives == "compiled":
-                    d["stage_hess"], d["stage_jac"] = compiled([d["stage_hess"], d["stage_jac"]])
+                    # the stage functions are derived (0.3 s) only if their libraries are not cached
+                    names = ["stage_hess", "stage_jac"]
+                    d = final_derivatives(final)
+                    d.update(zip(names, cached_or_compiled(
+                        names, [derivation_key(step, stage_path, REG_ROBOT)] * 2,
+                        lambda: list(map(stage_part_derivatives(step, stage_path, REG_ROBOT).get, names)))))
+                else:
+                    d = stage_derivatives(step, stage_path, final, REG_ROBOT)
                 opts["hess_lag"] = stagewise_hessian(d, K)
                 opts["jac_g"] = stagewise_jacobian(d, K, wv, P, G)
         elif solver == "fatrop":
