@@ -50,6 +50,7 @@ from __future__ import annotations
 
 import functools
 import inspect
+import marshal
 import time
 
 import casadi as ca
@@ -137,8 +138,11 @@ def derivation_key(step, stage_path, reg: float) -> bytes:
     (6 ms; the derived Hessian's serialization takes 0.4 s), ``reg``, the code deriving them and
     CasADi's version (with :func:`~toptray.robot.compiled.library_name`), the cache key of
     their compiled libraries."""
-    return (step.serialize() + stage_path.serialize() + repr(float(reg))
-            + inspect.getsource(stage_part_derivatives)).encode()
+    try:
+        code = inspect.getsource(stage_part_derivatives).encode()
+    except (OSError, TypeError):  # no source shipped: the compiled code object (with line numbers)
+        code = marshal.dumps(stage_part_derivatives.__code__)
+    return (step.serialize() + stage_path.serialize() + repr(float(reg))).encode() + code
 
 
 def final_derivatives(final) -> dict:
