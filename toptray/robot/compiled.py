@@ -61,10 +61,11 @@ def cpu_identity() -> str | None:
     return "\n".join(lines) or None
 
 
-def library_name(fn_name: str, graph: bytes, cpu: str | None) -> str:
-    """The cache file of a function whose serialized expression graph is ``graph``: a hash of
-    the graph, the flags, the CasADi version and the CPU (``None``: the portable build)."""
-    key = graph + " ".join(FLAGS).encode() + ca.__version__.encode()
+def library_name(fn_name: str, key: bytes, cpu: str | None) -> str:
+    """The cache file of a function determined by ``key`` (its serialized graph, or what the
+    graph is made from): a hash of the key, the flags, the CasADi version and the CPU (``None``:
+    the portable build)."""
+    key = key + " ".join(FLAGS).encode() + ca.__version__.encode()
     if cpu is not None:
         key += " ".join(NATIVE_FLAGS).encode() + cpu.encode()
     return f"{fn_name}_{hashlib.sha256(key).hexdigest()[:20]}.so"
