@@ -134,6 +134,49 @@ def test_the_line_is_an_equality_at_every_node_but_the_start_and_the_ends_of_the
             assert np.all(lbg[inner:inner + 2] == -INNER_LINE_BAND) and np.all(ubg[inner:inner + 2] == INNER_LINE_BAND)
 
 
+def test_no_constraint_row_repeats_a_variable_bound():
+    """A row that is a multiple of one variable with finite bounds repeats the bound: where that
+    variable is at its limit (a joint at its velocity limit at a node), the two active
+    constraints are linearly dependent and IPOPT's KKT system singular. The Jacobian at a seeded
+    random point: no row has a single nonzero on a bounded, not fixed variable (its pattern does
+    not depend on the point; a random point rules out values that vanish by chance)."""
+    import casadi as ca
+
+    from toptray.robot.ocp import NP, get_robot_ocp
+    from toptray.robot.panda import load_panda, ready_configuration
+
+    ocp = get_robot_ocp(0.05, 6, 2, 4, "ipopt")
+    rng = np.random.default_rng(1)
+    w, p = rng.uniform(-1.0, 1.0, ocp.nw), rng.uniform(0.1, 1.0, NP)
+    jac = ca.Function("constraint_jacobian", [ocp._nlp["x"], ocp._nlp["p"]], [ca.jacobian(ocp._nlp["g"], ocp._nlp["x"])])
+    J = ca.DM(jac(w, p))
+    row, col = (np.array(v) for v in J.sparsity().get_triplet())
+    nonzero = np.array(J.nonzeros()) != 0.0
+    row, col = row[nonzero], col[nonzero]
+    lbx, ubx = ocp.bounds(ready_configuration(load_panda(None, 0.05)), 0.1)
+    bounded = (np.isfinite(lbx) | np.isfinite(ubx)) & (lbx < ubx)
+    single = np.bincount(row, minlength=ocp.ng) == 1
+    repeats = np.unique(row[single[row] & bounded[col]])
+    assert repeats.size == 0, f"{repeats.size} rows repeat a bound, e.g. rows {repeats[:5].tolist()}"
+
+
+def test_every_robot_interval_has_a_positive_lower_bound():
+    """Two nodes one interval apart that coincide (a zero-length interval) repeat each other's
+    line equalities; the planner bounds every interval below (MIN_INTERVAL of the time unit)."""
+    from toptray.planners.robot_optimal import MIN_INTERVAL
+    from toptray.robot.ocp import get_robot_ocp
+    from toptray.robot.panda import load_panda, ready_configuration
+
+    ocp = get_robot_ocp(0.05, 6, 2, 4, "ipopt")
+    q0 = ready_configuration(load_panda(None, 0.05))
+    lbx, ubx = ocp.bounds(q0, 0.1, min_interval=MIN_INTERVAL * 0.1)
+    h = ocp._xi[:, -1]
+    assert MIN_INTERVAL > 0 and np.all(lbx[h] == MIN_INTERVAL * 0.1) and np.all(ubx[h] >= lbx[h])
+    base_lo, base_hi = ocp.bounds(q0, 0.1)
+    others = np.setdiff1d(np.arange(ocp.nw), h)
+    assert np.all(base_lo[h] == 0.0) and np.array_equal(base_lo[others], lbx[others]) and np.array_equal(base_hi, ubx)
+
+
 def test_exact_torque_rates_equal_differences_of_numeric_rnea():
     """toptray.robot.trajectory.torque_rates (RNEA derivatives along the joint velocity,
     acceleration and jerk) against central differences of numeric pinocchio.rnea along the

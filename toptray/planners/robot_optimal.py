@@ -70,11 +70,22 @@ REACH_POINTS = 41
 START_TILT_TOL = 1e-4
 #: a joint closer than this to a position limit along the line [rad] is reported as blocking
 LIMIT_CLEARANCE = 1e-3
+#: shortest interval of the robot NLP, in units of its time unit h_ref (the guess's longest
+#: interval, about 0.1 s): 1e-4 h_ref, about 10 us. An interval of zero length makes its two end
+#: nodes one point, and their line equalities two copies of the same two rows (a rank-deficient
+#: Jacobian: IPOPT then ends in Error_In_Step_Computation or crawls to the acceptable level).
+#: Measured with IPOPT on the robot map (16 reachable lines, r = 8 mm): the ramp at the end of
+#: the acceleration phase collapsed on (0.5, 0, 0) and (0.5, 0, 0.1), whose first tries failed
+#: (85 and 102 iterations); with this bound every first try converged and the map took 82 s
+#: instead of 176 s, the slowest line 8 s instead of 75 s, T* within -0.17 % and +0.08 %. It can
+#: lengthen T* by at most h_min per interval (2e-4 s in all at N = 6).
+MIN_INTERVAL = 1e-4
 
 
 #: Wall-clock budget of one robot plan [s] unless given (step 6 of the module docstring): a safety
 #: net. The slowest healthy plans measured took about 70-80 s (a line of the robot map whose
-#: first tries failed from both starts); the default never stops those. None: no limit.
+#: first tries failed from both starts, before MIN_INTERVAL; 8 s since); the default never stops
+#: those. None: no limit.
 ROBOT_TIME_LIMIT = 600.0
 #: the shortest time limit handed to a tray-level plan of the warm start [s]: what is left of the
 #: robot plan's limit can fall just below zero between the check and the call
@@ -319,7 +330,7 @@ def _solve_rounds(ocp, rob, task, q0, w0, h_ref, ramp_max, max_rounds, first_tri
     budget = budget or Budget(math.inf, math.inf)
     for rnd in range(max_rounds + 1):
         params = ocp.params(task, task.start, margin, limits, torque_scale, h_ref, rate_scale)
-        lbx, ubx = ocp.bounds(q0, ramp_max, velocity_scale, pos_margin)
+        lbx, ubx = ocp.bounds(q0, ramp_max, velocity_scale, pos_margin, MIN_INTERVAL * h_ref)
         tries = list(first_tries) if rnd == 0 else list(ROBOT_ATTEMPTS)
         if lam is not None:
             # a tightening round: the primal-dual warm start first; it can fail where the primal

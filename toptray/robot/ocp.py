@@ -94,10 +94,17 @@ PARAMS = ("p0x", "p0y", "p0z", "e1x", "e1y", "e1z", "e2x", "e2y", "e2z", "radius
           "h_ref")
 NP = len(PARAMS)
 #: rows of an interior point: line, contact, speed, acceleration, angular velocity and
-#: acceleration, joint position and velocity; a node adds the torques (NPOINT) and the rates
+#: acceleration, joint position and velocity
 INNER_ROWS = (("line", 2), ("contact", 4), ("cartesian", 4), ("position", NJ), ("velocity", NJ))
 NINNER = sum(n for _, n in INNER_ROWS)
-NPOINT = NINNER + NJ
+#: rows of a node: those of an interior point but the joint positions and velocities (NCOMMON),
+#: then the torques (NPOINT). The node's joint positions and velocities are states with the
+#: same limits as bounds (:meth:`RobotOCP.bounds`); as rows too they would repeat the bounds, and
+#: a joint at its velocity limit at a node would give two identical active constraints: a
+#: rank-deficient active Jacobian (the paper's experiment before: joint 4 at nodes 12 and 13 of
+#: the optimum, two singular values of 2e-16).
+NCOMMON = NINNER - 2 * NJ
+NPOINT = NCOMMON + NJ
 #: rate rows of a node: linear jerk, angular jerk, torque rates
 NRATES = 2 + NJ
 #: R is held on the line by equalities at the nodes and within this band [m] at the interior
@@ -278,9 +285,8 @@ class RobotOCP:
             ca.dot(e1, pos - p0), ca.dot(e2, pos - p0), st.lift, st.tipping, st.sliding, st.torsion,
             1 - ca.sumsqr(vel) / prm["v_max"] ** 2, 1 - ca.sumsqr(acc) / prm["a_max"] ** 2,
             1 - ca.sumsqr(omega) / prm["w_max"] ** 2, 1 - ca.sumsqr(alpha) / prm["alpha_max"] ** 2,
-            q, dq / lim.velocity,
         )
-        inner = ca.Function("inner", [q, dq, ddq, P], [common])
+        inner = ca.Function("inner", [q, dq, ddq, P], [ca.vertcat(common, q, dq / lim.velocity)])
         # at the nodes also the torques and the rates: directional derivatives along (q', q'', j)
         jerk = ca.SX.sym("j", NJ)
         z, dz = ca.vertcat(q, dq, ddq), ca.vertcat(dq, ddq, jerk)
@@ -417,14 +423,14 @@ class RobotOCP:
         w[self._ui.ravel()] = np.asarray(U).ravel()
         return w
 
-    def bounds(self, q0, ramp_max: float, velocity_scale: float = 1.0, position_margin=0.0):
+    def bounds(self, q0, ramp_max: float, velocity_scale: float = 1.0, position_margin=0.0, min_interval: float = 0.0):
         """(lbx, ubx): joint limits (velocity limits times ``velocity_scale``, position ranges
         shrunk by ``position_margin`` [rad] per joint), rest at both ends, q(0) = q0, ramp
-        intervals at most ``ramp_max`` [s]."""
+        intervals at most ``ramp_max`` [s], every interval at least ``min_interval`` [s]."""
         lim = self.robot.limits
         inf = np.inf
         pm = np.broadcast_to(position_margin, (NJ,))
-        x_lo = np.concatenate([lim.position_min + pm, -lim.velocity * velocity_scale, -lim.acceleration, [0.0]])
+        x_lo = np.concatenate([lim.position_min + pm, -lim.velocity * velocity_scale, -lim.acceleration, [min_interval]])
         x_hi = np.concatenate([lim.position_max - pm, lim.velocity * velocity_scale, lim.acceleration, [inf]])
         lbx, ubx = np.empty(self.nw), np.empty(self.nw)
         for k in range(self.K + 1):
@@ -448,8 +454,8 @@ class RobotOCP:
         vs, pm = velocity_scale, np.broadcast_to(position_margin, (NJ,))
         lo_in = np.concatenate([[-d, -d], np.zeros(8), lim.position_min + pm, -vs * np.ones(NJ)])
         hi_in = np.concatenate([[d, d], np.full(8, inf), lim.position_max - pm, vs * np.ones(NJ)])
-        lo_pt = np.concatenate([[0.0, 0.0], lo_in[2:], -np.ones(NJ), [0.0, 0.0], -np.ones(NJ)])
-        hi_pt = np.concatenate([[0.0, 0.0], hi_in[2:], np.ones(NJ), [inf, inf], np.ones(NJ)])
+        lo_pt = np.concatenate([[0.0, 0.0], lo_in[2:NCOMMON], -np.ones(NJ), [0.0, 0.0], -np.ones(NJ)])
+        hi_pt = np.concatenate([[0.0, 0.0], hi_in[2:NCOMMON], np.ones(NJ), [inf, inf], np.ones(NJ)])
         stage_lo = np.concatenate([np.zeros(NXS), lo_pt, np.tile(lo_in, self.interior)])
         stage_hi = np.concatenate([np.zeros(NXS), hi_pt, np.tile(hi_in, self.interior)])
         end = np.concatenate([end_position, [0.0, 0.0]])
