@@ -76,9 +76,11 @@ LIMIT_CLEARANCE = 1e-3
 #: Jacobian: IPOPT then ends in Error_In_Step_Computation or crawls to the acceptable level).
 #: Measured with IPOPT on the robot map (16 reachable lines, r = 8 mm): the ramp at the end of
 #: the acceleration phase collapsed on (0.5, 0, 0) and (0.5, 0, 0.1), whose first tries failed
-#: (85 and 102 iterations); with this bound every first try converged and the map took 82 s
-#: instead of 176 s, the slowest line 8 s instead of 75 s, T* within -0.17 % and +0.08 %. It can
-#: lengthen T* by at most h_min per interval (2e-4 s in all at N = 6).
+#: (85 and 102 iterations); with this bound and without the node rows that repeated bounds
+#: (:data:`toptray.robot.ocp.NPOINT`) every first try converged and the map took 82 s instead of
+#: 177 s, the slowest line 8 s instead of 75 s, T* from 0.17 % shorter to 0.08 % longer (with
+#: the bound alone: 94 s, T* up to 0.39 % longer). It can lengthen T* by at most h_min per
+#: interval (2e-4 s in all at N = 6).
 MIN_INTERVAL = 1e-4
 
 
