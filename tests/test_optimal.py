@@ -391,17 +391,12 @@ def test_a_quasi_newton_try_at_its_cap_is_finished_by_the_exact_hessian(monkeypa
     assert res.duration < plan(paper_task(), "paper").duration
 
 
-def test_an_optimum_behind_a_paper_plan_that_beats_the_s_curve_is_followed_by_the_s_curve_start(monkeypatch):
+def test_an_optimum_behind_a_paper_plan_that_beats_the_s_curve_is_followed_by_the_s_curve_start():
     """Found by the release property profile (test_looser_limit_never_slower): from the paper
     start this 2 mm x 11 mm object's optimum was 0.07 % behind the paper plan (inside
     NEVER_SLOWER_TOL, so it was returned) and 0.77 % behind the optimum of the same task with
     a tighter, non-binding angular-velocity limit. The tilted S-curve start is now solved too,
-    and its faster optimum kept. With the intervals bounded below (MIN_INTERVAL) the paper
-    start's optimum is 0.44 % ahead of the paper plan and no second start is needed, so the
-    bound is lifted here to reproduce the start that fell behind."""
-    import toptray.planners.optimal as optimal
-
-    monkeypatch.setattr(optimal, "MIN_INTERVAL", 0.0)
+    and its faster optimum kept."""
     task = Task(np.array([0.39913929332848935, 0.9560087401638053, -1.4650060232640227]),
                 Cylinder(0.0021495907137353554, 0.011317897240899634, 0.00044359938757775367, 0.9999999999999998),
                 Limits(velocity=1.943449926973344, acceleration=13.0, jerk=35355.582416826845,
@@ -523,28 +518,3 @@ def test_a_hard_start_found_by_the_property_suite_converges():
     assert res.status is Status.OPTIMAL, res.message
     assert res.info["rounds"][-1]["success"]
     assert res.duration < plan(task, "scurve").duration
-
-
-def test_every_interval_of_a_plan_is_bounded_below(monkeypatch):
-    """Two nodes of a zero-length interval are one point and their path rows copies of each
-    other (linearly dependent wherever they are active): every solve of a plan bounds every
-    interval below by MIN_INTERVAL of its time unit, and the rest of the bounds are those of
-    the unbounded problem."""
-    from toptray.ocp import MIN_INTERVAL, NX, PARAMS, TrayOCP
-
-    seen = []
-    solve = TrayOCP.solve
-
-    def spy(self, params, lbx, ubx, *args, **kwargs):
-        seen.append((self, params[PARAMS.index("h_ref")], lbx, ubx))
-        return solve(self, params, lbx, ubx, *args, **kwargs)
-
-    monkeypatch.setattr(TrayOCP, "solve", spy)
-    task = paper_task()
-    assert plan(task, "optimal").ok and seen
-    for ocp, h_ref, lbx, ubx in seen:
-        h = ocp._xi[:, NX]
-        assert h_ref > 0 and np.allclose(lbx[h], MIN_INTERVAL * h_ref, rtol=1e-12, atol=0) and np.all(ubx[h] > lbx[h])
-        free_lo, _ = ocp.bounds(task, task.limits)
-        others = np.setdiff1d(np.arange(ocp.nw), h)
-        assert np.all(free_lo[h] == 0.0) and np.array_equal(free_lo[others], lbx[others])

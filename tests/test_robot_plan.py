@@ -163,7 +163,7 @@ def test_no_constraint_row_repeats_a_variable_bound():
 def test_every_robot_interval_has_a_positive_lower_bound():
     """Two nodes one interval apart that coincide (a zero-length interval) repeat each other's
     line equalities; the planner bounds every interval below (MIN_INTERVAL of the time unit)."""
-    from toptray.ocp import MIN_INTERVAL
+    from toptray.planners.robot_optimal import MIN_INTERVAL
     from toptray.robot.ocp import get_robot_ocp
     from toptray.robot.panda import load_panda, ready_configuration
 
@@ -470,24 +470,3 @@ def test_robot_time_limit_stops_the_running_solve_and_keeps_its_iterate(monkeypa
     assert len(rounds) == 1 and rounds[0]["status"] == TIME_UP_STATUS and rounds[0]["iterations"] == 2
     assert res.info["time_limit_reached"] and res.trajectory is not None
     assert res.status in (Status.FAILED, Status.FEASIBLE) and "600 s time limit ran out" in res.message
-
-
-def test_a_collapsed_tray_level_interval_gives_the_robot_equal_intervals():
-    """The robot mesh takes the tray-level plan's intervals (its cruise split in n_cruise) when
-    the plan has all 2N + 5 of them; one collapsed to its lower bound (MIN_INTERVAL of the time
-    unit) is dropped, and with it the layout: equal intervals instead of a ~10 us robot interval."""
-    from types import SimpleNamespace
-
-    from toptray.ocp import MIN_INTERVAL
-    from toptray.planners.robot_optimal import _robot_mesh
-
-    N, n_cruise = 6, 4
-    h = np.concatenate([[0.01], np.full(N, 0.1), [0.02, 0.5, 0.02], np.full(N, 0.1), [0.01]])
-    traj = SimpleNamespace(progress=SimpleNamespace(breaks=np.concatenate([[0.0], np.cumsum(h)])), duration=h.sum())
-    mesh, layout = _robot_mesh(traj, N, n_cruise)
-    assert layout and mesh.size == 2 * N + 4 + n_cruise and mesh.sum() == pytest.approx(h.sum(), rel=1e-12)
-    assert np.allclose(mesh[N + 2:N + 2 + n_cruise], 0.5 / n_cruise)
-    h[N + 1] = MIN_INTERVAL * 0.1  # the ramp at the end of the acceleration phase collapsed
-    traj = SimpleNamespace(progress=SimpleNamespace(breaks=np.concatenate([[0.0], np.cumsum(h)])), duration=h.sum())
-    mesh, layout = _robot_mesh(traj, N, n_cruise)
-    assert not layout and np.allclose(mesh, h.sum() / (2 * N + 4 + n_cruise))

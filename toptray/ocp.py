@@ -68,16 +68,6 @@ PATH_NAMES = ("lift", "tipping", "sliding", "torsion", "angular_velocity", "angu
 NPATH = len(PATH_NAMES)
 #: weight of the jerk regularization relative to the time (in units of h_ref)
 REG = 1e-9
-#: shortest interval, in units of the time unit h_ref (about the phase time / N): 1e-4 h_ref,
-#: about 10 us on the paper's experiment (:meth:`TrayOCP.bounds`; the robot NLP uses it too). An
-#: interval of zero length makes its two nodes one point, so their constraint rows repeat each
-#: other: linearly dependent wherever they are active (tipping at the end of a collapsed jerk
-#: ramp), and in the robot NLP always (the line equalities). Measured (NLP time of whole plans;
-#: T* relative): on 48 tasks (6 lines, r = 3-10 mm, h = 0.15-0.3 m) 24.4 -> 16.2 s, 5724 -> 4261
-#: iterations, the median unchanged (0.26 s), T* -0.08 % to +0.16 %; on 36 other tasks 13.3 ->
-#: 13.7 s, 3710 -> 3493 iterations, T* -0.06 % to +0.05 %. It can lengthen T* by at most this
-#: much per interval.
-MIN_INTERVAL = 1e-4
 #: how far [scaled units] the primal-dual warm start moves the previous optimum's variables,
 #: slacks and multipliers into their bounds: a tightening round changes the contact margin by
 #: about 0.15 %, so the previous optimum is nearly feasible and nearly optimal. Measured on 48
@@ -528,14 +518,12 @@ class TrayOCP:
             sc.v, sc.a, sc.j, sc.w, sc.alpha, sc.jr,
         ])
 
-    def bounds(self, task: Task, limits, tilt: bool = True, roll: bool = True, ramp_max: float = np.inf,
-               min_interval: float = 0.0):
+    def bounds(self, task: Task, limits, tilt: bool = True, roll: bool = True, ramp_max: float = np.inf):
         """(lbx, ubx) of the stage-wise variables (physical units) for a rest-to-rest move.
 
         The cruise interval starts (and so runs) with zero acceleration and zero tilt rates, so
         that its constant-velocity, constant-tilt motion is checked exactly at one point; ramp
-        intervals are at most ``ramp_max`` [s] long, every interval at least ``min_interval``
-        [s] (see :data:`MIN_INTERVAL`)."""
+        intervals are at most ``ramp_max`` [s] long."""
         inf = np.inf
         phi_max = np.radians(80.0) if tilt else 0.0
         psi_max = np.radians(80.0) if (tilt and roll) else 0.0
@@ -544,7 +532,7 @@ class TrayOCP:
         w_psi = (w_, al_) if (tilt and roll) else (0.0, 0.0)
         x_hi = np.array([inf, limits.velocity, limits.acceleration, phi_max, *w_phi, psi_max, *w_psi, inf])
         x_lo = -x_hi
-        x_lo[NX] = min_interval  # h >= h_min >= 0
+        x_lo[NX] = 0.0  # h >= 0
         lbx, ubx = np.empty(self.nw), np.empty(self.nw)
         for k in range(self.K + 1):
             lbx[self._xi[k]], ubx[self._xi[k]] = x_lo, x_hi

@@ -61,7 +61,7 @@ from .. import options
 from ..check import check_samples, excess_ratios
 from ..errors import Infeasible, SolverFailed
 from ..model import Task
-from ..ocp import ACCEPTABLE_STATUS, ATTEMPTS, MIN_INTERVAL, NX, MotionScales, get_ocp
+from ..ocp import ACCEPTABLE_STATUS, ATTEMPTS, NX, MotionScales, get_ocp
 from ..piecewise import JerkSegments
 from .paper import plan_paper
 from .scurve_planner import level_tray_limits, plan_scurve, trajectory_for
@@ -287,7 +287,7 @@ def _solve_from(task, ocp, start_name, ref_traj, ref_info, tilt, roll, max_round
     rounds, traj, sol, lam = [], None, None, (None, None)
     for rnd in range(max_rounds + 1):
         params = ocp.params(task, margin, limits, h_ref, scale)
-        lbx, ubx = ocp.bounds(task, limits, tilt=tilt, roll=roll, ramp_max=ramp_max, min_interval=MIN_INTERVAL * h_ref)
+        lbx, ubx = ocp.bounds(task, limits, tilt=tilt, roll=roll, ramp_max=ramp_max)
         def solve(attempt, multipliers=(None, None), guess=None, label=None):
             sol = ocp.solve(params, lbx, ubx, w0 if guess is None else guess, *multipliers, attempt=attempt,
                             time_left=budget.time_left)

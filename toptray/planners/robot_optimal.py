@@ -47,7 +47,6 @@ from .. import options
 from ..check import check_samples, excess_ratios
 from ..errors import Infeasible, InvalidInput, SolverFailed
 from ..model import Task
-from ..ocp import MIN_INTERVAL
 from ..robot.compiled import CompileError
 from ..robot.ik import joint_limit_margin, solve_ik, solve_ik_pose, tray_pose
 from ..robot.ocp import NJ, ROBOT_ATTEMPTS, get_robot_ocp
@@ -71,6 +70,19 @@ REACH_POINTS = 41
 START_TILT_TOL = 1e-4
 #: a joint closer than this to a position limit along the line [rad] is reported as blocking
 LIMIT_CLEARANCE = 1e-3
+#: shortest interval of the robot NLP, in units of its time unit h_ref (the guess's longest
+#: interval, about 0.1 s): 1e-4 h_ref, about 10 us. An interval of zero length makes its two end
+#: nodes one point, and their line equalities two copies of the same two rows (a rank-deficient
+#: Jacobian: IPOPT then ends in Error_In_Step_Computation or crawls to the acceptable level).
+#: Measured with IPOPT on the robot map (16 reachable lines, r = 8 mm): the ramp at the end of
+#: the acceleration phase collapsed on (0.5, 0, 0) and (0.5, 0, 0.1), whose first tries failed
+#: (85 and 102 iterations); with this bound and without the node rows that repeated bounds
+#: (:data:`toptray.robot.ocp.NPOINT`) every first try converged and the map took 82 s instead of
+#: 177 s, the slowest line 8 s instead of 75 s, T* from 0.17 % shorter to 0.08 % longer (with
+#: the bound alone: 94 s, T* up to 0.39 % longer). It can lengthen T* by at most h_min per
+#: interval (2e-4 s in all at N = 6).
+MIN_INTERVAL = 1e-4
+
 
 #: Wall-clock budget of one robot plan [s] unless given (step 6 of the module docstring): a safety
 #: net. The slowest healthy plans measured took about 70-80 s (a line of the robot map whose
@@ -144,20 +156,9 @@ def reachability(robot, task: Task, q0: np.ndarray, points: int = REACH_POINTS) 
     return qs
 
 
-#: a tray-level interval shorter than this times the plan's median interval is one the
-#: optimum collapsed to its lower bound (:data:`toptray.ocp.MIN_INTERVAL`, 1e-4 of the time
-#: unit; the shortest real jerk ramps are about 1e-2 of it): :func:`_robot_mesh` drops it
-COLLAPSED_INTERVAL = 10 * MIN_INTERVAL
-
-
 def _robot_mesh(tray_traj, N: int, n_cruise: int):
-    """Interval lengths of the robot layout from the tray-level plan's breaks: its intervals, the
-    cruise split in ``n_cruise``, if it has all of them (none collapsed), else equal intervals.
-    (A collapsed interval as a robot interval of ~10 us made the guess's joint jerks its
-    acceleration steps over 10 us: on the 0.3 m sideways line every robot try then stopped at
-    the 600-iteration cap, 118 s in all, against 5 s from equal intervals.)"""
+    """Interval lengths of the robot layout from the tray-level plan's breaks."""
     h = np.diff(tray_traj.progress.breaks)
-    h = h[h >= COLLAPSED_INTERVAL * np.median(h)]
     K_tray = 2 * N + 5
     if h.size == K_tray:
         hc = h[N + 2]
@@ -331,15 +332,6 @@ def _solve_rounds(ocp, rob, task, q0, w0, h_ref, ramp_max, max_rounds, first_tri
     budget = budget or Budget(math.inf, math.inf)
     for rnd in range(max_rounds + 1):
         params = ocp.params(task, task.start, margin, limits, torque_scale, h_ref, rate_scale)
-        # every interval at least MIN_INTERVAL h_ref (h_ref the guess's longest interval, about
-        # 0.1 s): a zero-length interval makes its two nodes one point and their line equalities
-        # two copies of the same rows. Measured on the robot map (16 reachable lines, r = 8 mm):
-        # the ramp at the end of the acceleration phase collapsed on (0.5, 0, 0) and
-        # (0.5, 0, 0.1), whose first tries failed (Error_In_Step_Computation after 85
-        # iterations, the acceptable level after 102); with the bound and without the node rows
-        # that repeated bounds (toptray.robot.ocp.NPOINT) every first try converged and the map
-        # took 82 s instead of 177 s, the slowest line 8 s instead of 75 s, T* from 0.17 %
-        # shorter to 0.08 % longer (with the bound alone: 94 s, T* up to 0.39 % longer)
         lbx, ubx = ocp.bounds(q0, ramp_max, velocity_scale, pos_margin, MIN_INTERVAL * h_ref)
         tries = list(first_tries) if rnd == 0 else list(ROBOT_ATTEMPTS)
         if lam is not None:
