@@ -470,3 +470,24 @@ def test_robot_time_limit_stops_the_running_solve_and_keeps_its_iterate(monkeypa
     assert len(rounds) == 1 and rounds[0]["status"] == TIME_UP_STATUS and rounds[0]["iterations"] == 2
     assert res.info["time_limit_reached"] and res.trajectory is not None
     assert res.status in (Status.FAILED, Status.FEASIBLE) and "600 s time limit ran out" in res.message
+
+
+def test_a_collapsed_tray_level_interval_gives_the_robot_equal_intervals():
+    """The robot mesh takes the tray-level plan's intervals (its cruise split in n_cruise) when
+    the plan has all 2N + 5 of them; one its optimum collapsed (here 1e-5 s against 0.1 s) is
+    dropped, and with it the layout: equal intervals instead of a ~10 us robot interval."""
+    from types import SimpleNamespace
+
+    from toptray.planners.robot_optimal import _robot_mesh
+
+    def tray_plan(h):
+        return SimpleNamespace(progress=SimpleNamespace(breaks=np.concatenate([[0.0], np.cumsum(h)])), duration=h.sum())
+
+    N, n_cruise = 6, 4
+    h = np.concatenate([[0.01], np.full(N, 0.1), [0.02, 0.5, 0.02], np.full(N, 0.1), [0.01]])
+    mesh, layout = _robot_mesh(tray_plan(h), N, n_cruise)
+    assert layout and mesh.size == 2 * N + 4 + n_cruise and mesh.sum() == pytest.approx(h.sum(), rel=1e-12)
+    assert np.allclose(mesh[N + 2:N + 2 + n_cruise], 0.5 / n_cruise)
+    h[N + 1] = 1e-5  # the ramp at the end of the acceleration phase collapsed
+    mesh, layout = _robot_mesh(tray_plan(h), N, n_cruise)
+    assert not layout and np.allclose(mesh, h.sum() / (2 * N + 4 + n_cruise))

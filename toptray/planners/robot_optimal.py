@@ -156,9 +156,21 @@ def reachability(robot, task: Task, q0: np.ndarray, points: int = REACH_POINTS) 
     return qs
 
 
+#: a tray-level interval shorter than this times the plan's median interval is one its optimum
+#: collapsed (the shortest real jerk ramps are about 1e-2 of the median): :func:`_robot_mesh`
+#: drops it
+COLLAPSED_INTERVAL = 1e-3
+
+
 def _robot_mesh(tray_traj, N: int, n_cruise: int):
-    """Interval lengths of the robot layout from the tray-level plan's breaks."""
+    """Interval lengths of the robot layout from the tray-level plan's breaks: its intervals, the
+    cruise split in ``n_cruise``, if it has all of them (none collapsed), else equal intervals.
+    (Measured with the tray-level intervals bounded below by 1e-4 of their time unit, an
+    experiment: the 0.3 m sideways line's collapsed ramp became a robot interval of 8.5 us, the
+    guess's joint jerks its acceleration steps over it, and every robot try stopped at the
+    600-iteration cap, 118 s in all, against 3.4 s from equal intervals.)"""
     h = np.diff(tray_traj.progress.breaks)
+    h = h[h >= COLLAPSED_INTERVAL * np.median(h)]
     K_tray = 2 * N + 5
     if h.size == K_tray:
         hc = h[N + 2]
