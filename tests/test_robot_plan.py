@@ -160,21 +160,31 @@ def test_no_constraint_row_repeats_a_variable_bound():
     assert repeats.size == 0, f"{repeats.size} rows repeat a bound, e.g. rows {repeats[:5].tolist()}"
 
 
-def test_every_robot_interval_has_a_positive_lower_bound():
+def test_every_robot_interval_has_a_positive_lower_bound(monkeypatch):
     """Two nodes one interval apart that coincide (a zero-length interval) repeat each other's
-    line equalities; the planner bounds every interval below (MIN_INTERVAL of the time unit)."""
+    line equalities: every solve of a robot plan bounds every interval below by MIN_INTERVAL of
+    its time unit h_ref, the other bounds as without it."""
     from toptray.planners.robot_optimal import MIN_INTERVAL
-    from toptray.robot.ocp import get_robot_ocp
-    from toptray.robot.panda import load_panda, ready_configuration
+    from toptray.robot.ocp import RobotOCP
 
-    ocp = get_robot_ocp(0.05, 6, 2, 4, "ipopt")
-    q0 = ready_configuration(load_panda(None, 0.05))
-    lbx, ubx = ocp.bounds(q0, 0.1, min_interval=MIN_INTERVAL * 0.1)
-    h = ocp._xi[:, -1]
-    assert MIN_INTERVAL > 0 and np.all(lbx[h] == MIN_INTERVAL * 0.1) and np.all(ubx[h] >= lbx[h])
-    base_lo, base_hi = ocp.bounds(q0, 0.1)
-    others = np.setdiff1d(np.arange(ocp.nw), h)
-    assert np.all(base_lo[h] == 0.0) and np.array_equal(base_lo[others], lbx[others]) and np.array_equal(base_hi, ubx)
+    seen = []
+    solve = RobotOCP.solve
+
+    def spy(self, params, lbx, ubx, *args, **kwargs):
+        seen.append((self, params[-1], lbx))
+        return solve(self, params, lbx, ubx, *args, **kwargs)
+
+    monkeypatch.setattr(RobotOCP, "solve", spy)
+    res = plan(paper_task(), "optimal", robot="panda", max_rounds=0)
+    assert res.trajectory is not None and seen
+    for ocp, h_ref, lbx in seen:
+        h = ocp._xi[:, -1]
+        assert MIN_INTERVAL > 0 and h_ref > 0 and np.allclose(lbx[h], MIN_INTERVAL * h_ref, rtol=1e-12, atol=0)
+        plain, _ = ocp.bounds(np.array(res.info["start_q"]), np.inf)
+        others = np.setdiff1d(np.arange(ocp.nw), h)
+        assert np.all(plain[h] == 0.0) and np.array_equal(plain[others], lbx[others])
+    # (IPOPT relaxes bounds by its bound_relax_factor, 1e-8 relative)
+    assert res.trajectory.durations.min() >= MIN_INTERVAL * seen[-1][1] * (1 - 1e-7)
 
 
 def test_exact_torque_rates_equal_differences_of_numeric_rnea():
