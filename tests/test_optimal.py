@@ -518,3 +518,17 @@ def test_a_hard_start_found_by_the_property_suite_converges():
     assert res.status is Status.OPTIMAL, res.message
     assert res.info["rounds"][-1]["success"]
     assert res.duration < plan(task, "scurve").duration
+
+
+def test_every_round_gives_the_limits_it_was_solved_with():
+    """info["rounds"]: the first round is solved with the task's own limits, a tightening round
+    with limits no looser than those of the round before (the 1 kHz check only tightens)."""
+    from dataclasses import asdict
+
+    task = paper_task()
+    res = plan(task, "optimal")
+    rounds = res.info["rounds"]
+    assert rounds[0]["limits"] == asdict(task.limits)
+    for before, after in zip(rounds, rounds[1:]):
+        if after["start"] == before["start"] and after["tilt"] == before["tilt"]:
+            assert all(after["limits"][k] <= before["limits"][k] for k in before["limits"])

@@ -177,6 +177,9 @@ def test_every_robot_interval_has_a_positive_lower_bound(monkeypatch):
     monkeypatch.setattr(RobotOCP, "solve", spy)
     res = plan(paper_task(), "optimal", robot="panda", max_rounds=0)
     assert res.trajectory is not None and seen
+    from dataclasses import asdict
+
+    assert res.info["rounds"][0]["limits"] == asdict(paper_task().limits)  # (and each round names its limits)
     for ocp, h_ref, lbx in seen:
         h = ocp._xi[:, -1]
         assert MIN_INTERVAL > 0 and h_ref > 0 and np.allclose(lbx[h], MIN_INTERVAL * h_ref, rtol=1e-12, atol=0)

@@ -53,7 +53,7 @@ round, the NLP's per-constraint residuals at the nodes, the tightened margin and
 from __future__ import annotations
 
 import time
-from dataclasses import replace
+from dataclasses import asdict, replace
 
 import numpy as np
 
@@ -305,7 +305,7 @@ def _solve_from(task, ocp, start_name, ref_traj, ref_info, tilt, roll, max_round
             stalled = quasi_newton and sol.return_status in (ACCEPTABLE_STATUS, CAP_STATUS)
             rounds.append({"start": start_name, "tilt": tilt, "status": sol.return_status,
                            "success": sol.success, "iterations": sol.iterations,
-                           "solve_time": sol.solve_time, "margin": margin, **extra})
+                           "solve_time": sol.solve_time, "margin": margin, "limits": asdict(limits), **extra})
             if stalled and np.all(np.isfinite(sol.w)):
                 # a quasi-Newton stall near an optimum (toptray.ocp.STALL_ACCEPTABLE): the
                 # exact-Hessian primal-dual warm start from there, to the full tolerance

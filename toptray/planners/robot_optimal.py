@@ -39,7 +39,7 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import replace
+from dataclasses import asdict, replace
 
 import numpy as np
 
@@ -360,10 +360,11 @@ def _solve_rounds(ocp, rob, task, q0, w0, h_ref, ramp_max, max_rounds, first_tri
             rounds.append({"status": sol["status"] + f" ({attempt}; re-solved, {tries[i + 1]})", "success": False,
                            "iterations": sol["iterations"], "solve_time": sol["solve_time"], "margin": margin,
                            "torque_scale": torque_scale, "rate_scale": rate_scale, "velocity_scale": velocity_scale,
-                           "attempt": attempt})
+                           "limits": asdict(limits), "attempt": attempt})
         rounds.append({"status": sol["status"], "success": sol["success"], "iterations": sol["iterations"],
                        "solve_time": sol["solve_time"], "margin": margin, "torque_scale": torque_scale,
-                       "rate_scale": rate_scale, "velocity_scale": velocity_scale, "attempt": attempt})
+                       "rate_scale": rate_scale, "velocity_scale": velocity_scale, "limits": asdict(limits),
+                       "attempt": attempt})
         first_converged = first_converged or (rnd == 0 and sol["success"])
         if not np.all(np.isfinite(sol["w"])):
             traj = None
