@@ -395,7 +395,7 @@ def _cmd_sweep(args) -> int:
 
 
 def _cmd_verify(args) -> int:
-    from .check import samples_from_csv
+    from .check import not_a_trajectory, samples_from_csv
 
     body = Cylinder(args.radius, args.height, args.mass, args.friction)
     try:
@@ -410,7 +410,7 @@ def _cmd_verify(args) -> int:
     except InvalidInput:
         raise
     except (ValueError, KeyError, IndexError, StopIteration) as exc:
-        raise InvalidInput(f"FILE.csv {args.file!r} is not a toptray trajectory CSV ({exc})") from None
+        raise not_a_trajectory(args.file, exc) from None
     rep = _replay(smp, body, robot)
     if args.json:
         print(json.dumps(_json_safe(rep.as_dict())))
@@ -421,7 +421,7 @@ def _cmd_verify(args) -> int:
 
 
 def _cmd_check(args) -> int:
-    from .check import check_csv
+    from .check import check_csv, not_a_trajectory
 
     task = _task_from(args)
     try:
@@ -432,7 +432,7 @@ def _cmd_check(args) -> int:
     except InvalidInput:
         raise
     except (ValueError, KeyError, IndexError, StopIteration) as exc:
-        raise InvalidInput(f"FILE.csv {args.file!r} is not a toptray trajectory CSV ({exc})") from None
+        raise not_a_trajectory(args.file, exc) from None
     if args.json:
         print(json.dumps(_json_safe({"passed": report.passed, "violations": report.violations, **report.metrics})))
     else:

@@ -342,6 +342,13 @@ def _solve_rounds(ocp, rob, task, q0, w0, h_ref, ramp_max, max_rounds, first_tri
     pos_margin = np.zeros(NJ)
     rounds, lam, traj, sol, first_converged = [], None, None, None, False
     budget = budget or Budget(math.inf, math.inf)
+
+    def record(status, success):
+        """The round of the current solve ``sol`` by ``attempt``, with the bounds it was solved with."""
+        return {"status": status, "success": success, "iterations": sol["iterations"], "solve_time": sol["solve_time"],
+                "margin": margin, "torque_scale": torque_scale, "rate_scale": rate_scale,
+                "velocity_scale": velocity_scale, "limits": asdict(limits), "attempt": attempt}
+
     for rnd in range(max_rounds + 1):
         params = ocp.params(task, task.start, margin, limits, torque_scale, h_ref, rate_scale)
         lbx, ubx = ocp.bounds(q0, ramp_max, velocity_scale, pos_margin, MIN_INTERVAL * h_ref)
@@ -357,14 +364,8 @@ def _solve_rounds(ocp, rob, task, q0, w0, h_ref, ramp_max, max_rounds, first_tri
             if sol["success"] or i + 1 == len(tries) or budget.out_of_time:
                 break
             # IPOPT's barrier update can stall on this non-convex problem: the next try (ROBOT_ATTEMPTS)
-            rounds.append({"status": sol["status"] + f" ({attempt}; re-solved, {tries[i + 1]})", "success": False,
-                           "iterations": sol["iterations"], "solve_time": sol["solve_time"], "margin": margin,
-                           "torque_scale": torque_scale, "rate_scale": rate_scale, "velocity_scale": velocity_scale,
-                           "limits": asdict(limits), "attempt": attempt})
-        rounds.append({"status": sol["status"], "success": sol["success"], "iterations": sol["iterations"],
-                       "solve_time": sol["solve_time"], "margin": margin, "torque_scale": torque_scale,
-                       "rate_scale": rate_scale, "velocity_scale": velocity_scale, "limits": asdict(limits),
-                       "attempt": attempt})
+            rounds.append(record(sol["status"] + f" ({attempt}; re-solved, {tries[i + 1]})", False))
+        rounds.append(record(sol["status"], sol["success"]))
         first_converged = first_converged or (rnd == 0 and sol["success"])
         if not np.all(np.isfinite(sol["w"])):
             traj = None
