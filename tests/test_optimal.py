@@ -9,7 +9,7 @@ from toptray import Status, check_csv, paper_task, plan
 from toptray.model import Cylinder, Limits, Task
 from toptray.ocp import NX, exact_phase_layout, get_ocp
 from toptray.planners.optimal import (DEFAULT_N, EXACT_START, ITERATION_BUDGET, MAX_ROUNDS, NEVER_SLOWER_TOL,
-                                     TIME_LIMIT, Budget, _reference_plan, _solve_from)
+                                     STEEP_LINES, TIME_LIMIT, Budget, _reference_plan, _solve_from, steep_line)
 from toptray.planners.paper import plan_paper
 from toptray.planners.scurve_planner import plan_scurve
 
@@ -409,6 +409,38 @@ def test_an_optimum_behind_a_paper_plan_that_beats_the_s_curve_is_followed_by_th
     starts = [(r["start"], r["tilt"]) for r in res.info["rounds"]]
     assert starts[0] == ("paper", True) and ("scurve", True) in starts
     assert res.duration < paper
+
+
+def _line_at(elevation_deg, distance=0.4):
+    e = np.radians(elevation_deg)
+    return np.array([distance * np.cos(e), 0.0, distance * np.sin(e)])
+
+
+@pytest.mark.parametrize("elevation, steep", [(0.0, False), (54.9, False), (55.0, True), (-55.0, True), (83.9, True),
+                                              (-83.9, True), (84.0, False), (-84.0, False), (90.0, False)])
+def test_steep_lines_are_those_in_the_range(elevation, steep):
+    assert STEEP_LINES == (55.0, 84.0)
+    assert steep_line(Task(_line_at(elevation), Cylinder(0.008, 0.2))) is steep
+
+
+def test_a_steep_line_keeps_the_faster_of_the_paper_and_the_cold_start():
+    """Measured for STEEP_LINES: on a 0.4 m line 80 deg downwards the paper start's optimum of a
+    9 mm x 0.2 m cylinder (0.779 s) was 4.6 % slower than the cold start's (0.744 s). The
+    default plan now solves both; its cold start is the same solve from the same guess as
+    ``warm_start="cold"``, so the durations agree to rounding (1e-9 relative)."""
+    task = Task(_line_at(-80.0), Cylinder(0.009, 0.2))
+    res, cold = plan(task, "optimal"), plan(task, "optimal", warm_start="cold")
+    assert res.status is Status.OPTIMAL and cold.status is Status.OPTIMAL
+    starts = [r["start"] for r in res.info["rounds"]]
+    assert starts[0] == "paper" and "cold" in starts
+    assert res.duration <= cold.duration * (1 + 1e-9)
+    assert res.info["warm_start"] == "paper"
+
+
+def test_a_line_that_is_not_steep_has_no_cold_start():
+    res = plan(paper_task(), "optimal")
+    assert not steep_line(paper_task())
+    assert "cold" not in {r["start"] for r in res.info["rounds"]}
 
 
 def test_a_stalled_quasi_newton_try_is_finished_by_the_exact_hessian(monkeypatch):

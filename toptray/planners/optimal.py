@@ -35,7 +35,9 @@ Procedure:
    once more on a mesh twice as fine (``refine``; a coarse mesh can be what keeps the optimum
    from following the analytic plan's tilting, see :data:`REFINED_N_MAX`), and if that does not
    clear it either, the result says so with a ``FAILED`` status; an analytic plan is never
-   substituted.
+   substituted. On a steep line (:data:`STEEP_LINES`) the ``cold`` start is solved right
+   after the requested one, whatever its optimum, and the faster converged optimum is kept
+   (then the bar decides, as above).
 5. **Only optima of the problem posed are called optimal.** The level-tray optimum is a KKT
    point of the restricted problem (tilt fixed to zero), not of the tilted one: it is re-solved
    in the tilted problem (start ``"level-tray optimum"``). If that does not converge either, the
@@ -87,6 +89,30 @@ def tightened_margin(margin: float, rho: float) -> float:
     """The contact margin F for a contact excess rho: the support (1 - F) is :func:`tightened`."""
     return 1.0 - tightened(1.0 - margin, rho)
 MAX_ROUNDS = 5
+#: lines whose elevation |theta| lies in this range [deg] are also solved from the ``cold`` start
+#: (after the requested one, whatever its optimum), and the faster converged optimum is kept.
+#: There the paper plan barely leans (3.5 deg on a horizontal line, 0.2-0.4 deg at 76-80 deg)
+#: and its optimum is often a slower local one: the cold start's optimum leans the other way in
+#: a phase. Measured on 168 tasks (elevations 0-89 deg up and down, 6 objects r = 3-9 mm, h =
+#: 0.2-0.25 m on 0.4-0.8 m lines), cold start against the paper start:
+#:
+#: ============  =====  =================================  =====================
+#: abs(theta)    tasks  cold's T* against paper's (mean)   plan time paper, cold
+#: ============  =====  =================================  =====================
+#: 0-55 deg      60     -0.005 %, -0.03 %                  22.0 s, 21.7 s
+#: 55-84 deg     84     -0.90 %, -0.61 % (to -4.6 %)       74.2 s, 30.0 s
+#: 84-90 deg     24     +0.07 %, +0.13 % (the S-curve)     30.1 s, 7.5 s
+#: ============  =====  =================================  =====================
+#:
+#: (down, up). Near the vertical the level-tray start finds the exact S-curve, which the cold
+#: start misses; below 55 deg the two are the same on average (-0.06 % to -0.16 % at 50 deg).
+STEEP_LINES = (55.0, 84.0)
+
+
+def steep_line(task: Task) -> bool:
+    """Whether the line's elevation is in :data:`STEEP_LINES`."""
+    lo, hi = STEEP_LINES
+    return bool(lo <= abs(np.degrees(task.elevation)) < hi)
 #: a converged optimum may exceed the fastest analytic plan by this much relative before it is
 #: reported as a worse local optimum. The NLP is non-convex and nearly degenerate where the
 #: optimum is bang-bang (which of two adjacent intervals carries a 0.1 ms jerk ramp): its local
@@ -363,6 +389,7 @@ def plan_optimal(
     time_limit: float = TIME_LIMIT,
     iteration_budget: int = ITERATION_BUDGET,
     refine: bool = True,
+    steep_cold_start: bool = True,
 ):
     """The time-optimal plan on the mesh of N intervals per phase (see the module docstring).
 
@@ -371,7 +398,9 @@ def plan_optimal(
     what is left of the time and iteration budget, and return that plan if it is not slower;
     ``info["mesh_refined"]`` then names both meshes and the first mesh's duration, and
     ``info["rounds"]`` lists the solves of both (each round with its ``N``). Returns
-    (trajectory, info); ``time_limit`` None: no limit."""
+    (trajectory, info); ``time_limit`` None: no limit. ``steep_cold_start``: on a steep line
+    (:data:`STEEP_LINES`) also solve the ``cold`` start (off for the robot's warm start, see
+    :mod:`toptray.planners.robot_optimal`)."""
     options.choice("solver", solver, ("ipopt", "fatrop"))
     options.choice("warm start", warm_start, ("paper", "scurve", "cold"))
     N, interior = options.integer("mesh size N", N, 2), options.integer("interior points", interior, 0)
@@ -379,9 +408,10 @@ def plan_optimal(
     iteration_budget = options.integer("iteration budget", iteration_budget, 1)
     time_limit = options.time_limit(time_limit)
     tilt, roll, refine = (options.flag(n, v) for n, v in (("tilt", tilt), ("roll", roll), ("refine", refine)))
+    steep_cold_start = options.flag("steep cold start", steep_cold_start)
     t0 = time.monotonic()
     traj, info, slower = _plan_on_mesh(task, N, interior, solver, warm_start, tilt, roll, max_rounds, time_limit,
-                                       iteration_budget)
+                                       iteration_budget, steep_cold_start)
     for r in info["rounds"]:
         r["N"] = N
     time_left, iterations_left = time_limit - (time.monotonic() - t0), iteration_budget - info["iterations"]
@@ -389,7 +419,7 @@ def plan_optimal(
         return traj, info
     try:
         fine_traj, fine, fine_slower = _plan_on_mesh(task, 2 * N, interior, solver, warm_start, tilt, roll, max_rounds,
-                                                     time_left, iterations_left)
+                                                     time_left, iterations_left, steep_cold_start)
     except Infeasible:
         fine_traj, fine, fine_slower = None, None, True
     if fine is not None:
@@ -416,7 +446,7 @@ def plan_optimal(
 
 
 def _plan_on_mesh(task: Task, N: int, interior: int, solver: str, warm_start: str, tilt: bool, roll: bool,
-                  max_rounds: int, time_limit: float, iteration_budget: int):
+                  max_rounds: int, time_limit: float, iteration_budget: int, steep_cold_start: bool = True):
     """:func:`plan_optimal` on one mesh (its options checked there): (trajectory, info, slower
     than the analytic bar)."""
     budget = Budget(time_limit, iteration_budget)
@@ -430,7 +460,11 @@ def _plan_on_mesh(task: Task, N: int, interior: int, solver: str, warm_start: st
     # starts: the requested one, then (only if its optimum is slower than the bar) the S-curve
     # with tilting allowed, then the level-tray problem, whose optimum is the exact S-curve
     starts = [(warm_start if warm_start == "cold" else ref_name, tilt)]
+    # on a steep line the cold start too, whatever the first start's optimum (STEEP_LINES)
+    steep = steep_cold_start and warm_start != "cold" and tilt and steep_line(task)
     if warm_start != "cold":
+        if steep:
+            starts.append(("cold", True))
         if tilt and ref_name != "scurve":
             starts.append(("scurve", True))
         if tilt:
@@ -455,7 +489,9 @@ def _plan_on_mesh(task: Task, N: int, interior: int, solver: str, warm_start: st
         within = best is not None and best[0].duration <= bar * (1 + NEVER_SLOWER_TOL)
         second_tilted = (start_name == "scurve" and start_tilt and best is not None
                          and ref_traj.duration < scurve_plan[0].duration and best[0].duration > bar)
-        if within and not (level and scurve_plan[0].duration < best[0].duration) and not second_tilted:
+        steep_start = steep and start_name == "cold"
+        if within and not (level and scurve_plan[0].duration < best[0].duration) and not second_tilted \
+                and not steep_start:
             continue
         if start_name == "scurve":
             r_traj, r_info = scurve_plan
@@ -495,7 +531,7 @@ def _plan_on_mesh(task: Task, N: int, interior: int, solver: str, warm_start: st
             best = (traj, sol, rounds, margin, limits, unconfirmed)
         if traj is not None:
             last_usable = (traj, sol, rounds, margin, limits, None)
-        if best is not None and (warm_start == "cold" or best[0].duration <= bar):
+        if best is not None and (warm_start == "cold" or best[0].duration <= bar) and not (steep and start_name == ref_name):
             break
     if best is None:
         # no start converged: keep the last finite iterate for inspection (a later start that

@@ -65,6 +65,11 @@ N_CRUISE = 4
 #: 15; the tray-level comparison in the results uses the same N
 DEFAULT_ROBOT_N = 6
 REACH_POINTS = 41
+#: the tray-level plans of the warm start skip the cold start of steep lines
+#: (:data:`toptray.planners.optimal.STEEP_LINES`): measured on the robot map's four lines in that
+#: range ((0.1, +-0.3) and (0.2, +-0.3) m), with it the robot's T* changed by -0.16 %, +0.05 %,
+#: +0.34 % and 0 %, and their plans took 27.9 s instead of 19.4 s (one run each)
+STEEP_COLD_START = False
 #: largest tray tilt [deg] of a start configuration: the object must stand on a level tray at
 #: rest (0.01 deg would move the CoP of the paper's cylinder by 0.2 % of its radius)
 START_TILT_TOL = 1e-4
@@ -300,7 +305,8 @@ def _reference_for_robot(rob, task, q0, tray_traj, N, n_cruise, interior, solver
                       jerk=lim.jerk / sj, angular_jerk=lim.angular_jerk / sj)
         try:
             tray_traj, _ = plan_optimal(task.replace(limits=lim), N=N, interior=interior, solver=solver,
-                                        warm_start=warm_start, tilt=tilt, refine=False, time_limit=_tray_time_limit(budget))
+                                        warm_start=warm_start, tilt=tilt, refine=False, time_limit=_tray_time_limit(budget),
+                                        steep_cold_start=STEEP_COLD_START)
         except Infeasible:
             break
     return best
@@ -318,7 +324,7 @@ def _start_guess(ocp, rob, task, q0, N, n_cruise, interior, solver, start, tilt,
     ``start`` on the robot's mesh (not refined), made robot-aware by
     :func:`_reference_for_robot`, as a stage-wise vector with its time unit and ramp bound."""
     tray_traj, tray_info = plan_optimal(task, N=N, interior=interior, solver=solver, warm_start=start, tilt=tilt,
-                                        refine=False, time_limit=_tray_time_limit(budget))
+                                        refine=False, time_limit=_tray_time_limit(budget), steep_cold_start=STEEP_COLD_START)
     guess = _reference_for_robot(rob, task, q0, tray_traj, N, n_cruise, interior, solver, start, tilt, budget)
     durations, layout_ok, (Q, DQ, DDQ, jerk), guess_limits = guess
     X0 = np.column_stack([Q, DQ, DDQ, np.append(durations, durations[-1])])
