@@ -160,6 +160,29 @@ def test_no_constraint_row_repeats_a_variable_bound():
     assert repeats.size == 0, f"{repeats.size} rows repeat a bound, e.g. rows {repeats[:5].tolist()}"
 
 
+def test_the_robot_warm_start_skips_the_cold_start_of_steep_lines(monkeypatch):
+    """The tray-level plans of the robot's warm start are made without the steep-line cold start
+    (robot_optimal.STEEP_COLD_START, measured on the robot map), on a steep line too."""
+    import toptray.planners.robot_optimal as robot_optimal
+    from toptray.planners.optimal import steep_line
+
+    class Stop(Exception):
+        pass
+
+    seen = []
+
+    def spy(task, **kwargs):
+        seen.append(kwargs.get("steep_cold_start", True))
+        raise Stop
+
+    monkeypatch.setattr(robot_optimal, "plan_optimal", spy)
+    task = Task(np.array([0.1, 0.0, 0.3]), Cylinder(0.008, 0.2))  # 72 deg up, in the robot map
+    assert steep_line(task) and robot_optimal.STEEP_COLD_START is False
+    with pytest.raises(Stop):
+        plan(task, "optimal", robot="panda")
+    assert seen == [False]
+
+
 def test_every_robot_interval_has_a_positive_lower_bound(monkeypatch):
     """Two nodes one interval apart that coincide (a zero-length interval) repeat each other's
     line equalities: every solve of a robot plan bounds every interval below by MIN_INTERVAL of

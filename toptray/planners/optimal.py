@@ -113,6 +113,8 @@ def steep_line(task: Task) -> bool:
     """Whether the line's elevation is in :data:`STEEP_LINES`."""
     lo, hi = STEEP_LINES
     return bool(lo <= abs(np.degrees(task.elevation)) < hi)
+
+
 #: a converged optimum may exceed the fastest analytic plan by this much relative before it is
 #: reported as a worse local optimum. The NLP is non-convex and nearly degenerate where the
 #: optimum is bang-bang (which of two adjacent intervals carries a 0.1 ms jerk ramp): its local
@@ -531,7 +533,9 @@ def _plan_on_mesh(task: Task, N: int, interior: int, solver: str, warm_start: st
             best = (traj, sol, rounds, margin, limits, unconfirmed)
         if traj is not None:
             last_usable = (traj, sol, rounds, margin, limits, None)
-        if best is not None and (warm_start == "cold" or best[0].duration <= bar) and not (steep and start_name == ref_name):
+        # (on a steep line not before the cold start)
+        if best is not None and (warm_start == "cold" or best[0].duration <= bar) \
+                and not (steep and start_name == ref_name):
             break
     if best is None:
         # no start converged: keep the last finite iterate for inspection (a later start that
