@@ -5,7 +5,8 @@ Procedure:
 1. **Warm start** from the ``paper`` plan (falling back to ``scurve``): its progress and lean
    are sampled on the stage layout of the NLP, its phase durations set the block lengths.
    ``warm_start="cold"`` starts instead from a straight-line guess (s linear in time over
-   T_0 = 2 p / v_max + v_max / a_max, tray level) — for comparison only.
+   T_0 = 2 p / v_max + v_max / a_max, tray level) — for comparison, and as the second start
+   of steep lines (step 4).
 2. **Solve** with IPOPT (default) or fatrop. IPOPT tries a start with the solvers of
    :data:`toptray.ocp.ATTEMPTS` in turn until one converges: limited-memory BFGS Hessians
    with two globalizations of the barrier update (each capped at
