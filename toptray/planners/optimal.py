@@ -102,11 +102,12 @@ MAX_ROUNDS = 5
 #: ============  =====  =================================  =====================
 #: 0-55 deg      60     -0.005 %, -0.03 %                  22.0 s, 21.7 s
 #: 55-84 deg     84     -0.90 %, -0.61 % (to -4.6 %)       74.2 s, 30.0 s
-#: 84-90 deg     24     +0.07 %, +0.13 % (the S-curve)     30.1 s, 7.5 s
+#: 84-90 deg     24     +0.07 %, +0.13 %                   30.1 s, 7.5 s
 #: ============  =====  =================================  =====================
 #:
-#: (down, up). Near the vertical the level-tray start finds the exact S-curve, which the cold
-#: start misses; below 55 deg the two are the same on average (-0.06 % to -0.16 % at 50 deg).
+#: (down, up). Near the vertical the default chain's optimum is the faster one (from the paper
+#: start or, where its optimum is slower than the S-curve, the S-curve starts); below 55 deg the
+#: two are the same on average (-0.06 % to -0.16 % at 50 deg).
 STEEP_LINES = (55.0, 84.0)
 
 
