@@ -17,7 +17,8 @@ def test_quick_bench_writes_tables_figures_meta_and_resumes(tmp_path, capsys):
     assert cli.main(["bench", "--quick", "--out", str(out)]) == 0
     capsys.readouterr()
     for name in ("efficiency_map.csv", "experiment.csv", "meta.json", "efficiency_map_optimal.png", "efficiency_map_paper.png",
-                 "sensitivity.csv", "sensitivity.png", "solver.csv", "solver.png", "robot_map.csv", "efficiency_map_robot.png"):
+                 "sensitivity.csv", "sensitivity.png", "solver.csv", "solver.png", "robot_map.csv", "efficiency_map_robot.png",
+                 "steep_lines.csv", "steep_lines.png"):
         assert (out / name).is_file(), name
     emap = rows(out / "efficiency_map.csv")
     assert len(emap) == 4
@@ -40,6 +41,16 @@ def test_quick_bench_writes_tables_figures_meta_and_resumes(tmp_path, capsys):
     (robot,) = rows(out / "robot_map.csv")
     assert robot["robot_check"] == "True"
     assert float(robot["robot_over_tray_pct"]) >= -0.5
+    # steep lines: on -80 deg the default plan keeps the cold start's optimum, 4.6 % faster than
+    # its start chain without it (the same solve as the cold start alone: equal to rounding); on
+    # a line that is not steep the default is that chain
+    steep = {int(r["elevation_deg"]): r for r in rows(out / "steep_lines.csv")}
+    assert steep[-80]["steep"] == "True" and steep[30]["steep"] == "False"
+    for r in steep.values():
+        assert r["default_status"] == r["paper_chain_status"] == "optimal"
+        assert float(r["default_vs_paper_chain_pct"]) <= 0.0
+    assert float(steep[-80]["default_duration"]) <= float(steep[-80]["cold_duration"]) * (1 + 1e-9)
+    assert float(steep[30]["default_vs_paper_chain_pct"]) == 0.0
     # an interrupted run: drop the last finished case, run again: only it is redone
     lines = (out / "efficiency_map.csv").read_text().splitlines(keepends=True)
     (out / "efficiency_map.csv").write_text("".join(lines[:-1]))

@@ -8,7 +8,9 @@ done; a re-run skips the cases already in the file, so an interrupted run resume
 * ``robot_map`` (:mod:`.efficiency`): the same for ``optimal --robot panda`` on a coarser grid;
 * ``experiment`` (:mod:`.experiment`): the paper's experiment, every planner, MuJoCo verdicts;
 * ``solver`` (:mod:`.solver`): solve time and T* against mesh size, IPOPT / fatrop, warm / cold;
-* ``sensitivity`` (:mod:`.sensitivity`): T against h/r, friction and each limit, what binds.
+* ``sensitivity`` (:mod:`.sensitivity`): T against h/r, friction and each limit, what binds;
+* ``steep_lines`` (:mod:`.steep`): the default plan, its start chain without the steep-line
+  cold start and the cold start alone, over elevations 0-89 deg up and down.
 
 ``meta.json`` records the versions, the machine and the settings of every run.
 """
@@ -27,6 +29,7 @@ from .efficiency import run_efficiency_map, run_robot_map
 from .experiment import run_experiment
 from .sensitivity import run_sensitivity
 from .solver import run_solver
+from .steep import run_steep
 from .table import ResultTable, fmt, progress
 
 SUITES = {
@@ -34,6 +37,7 @@ SUITES = {
     "experiment": run_experiment,
     "sensitivity": run_sensitivity,
     "solver": run_solver,
+    "steep_lines": run_steep,
     "robot_map": run_robot_map,
 }
 

@@ -94,20 +94,24 @@ MAX_ROUNDS = 5
 #: (after the requested one, whatever its optimum), and the faster converged optimum is kept.
 #: There the paper plan barely leans (3.5 deg on a horizontal line, 0.2-0.4 deg at 76-80 deg)
 #: and its optimum is often a slower local one: the cold start's optimum leans the other way in
-#: a phase. Measured on 168 tasks (elevations 0-89 deg up and down, 6 objects r = 3-9 mm, h =
-#: 0.2-0.25 m on 0.4-0.8 m lines), cold start against the paper start:
+#: a phase. Measured by ``toptray bench --suite steep_lines`` (174 tasks: elevations 0-89 deg up
+#: and down, 6 objects r = 3-9 mm, h = 0.2-0.25 m on 0.4-0.8 m lines), the cold start alone
+#: against the chain without it (the paper start, then the S-curve starts where needed):
 #:
 #: ============  =====  =================================  =====================
-#: abs(theta)    tasks  cold's T* against paper's (mean)   plan time paper, cold
+#: abs(theta)    tasks  cold's T* against the chain's      plan time chain, cold
 #: ============  =====  =================================  =====================
-#: 0-55 deg      60     -0.005 %, -0.03 %                  22.0 s, 21.7 s
-#: 55-84 deg     84     -0.90 %, -0.61 % (to -4.6 %)       74.2 s, 30.0 s
-#: 84-90 deg     24     +0.07 %, +0.13 %                   30.1 s, 7.5 s
+#: 0-55 deg      54     -0.01 %, -0.03 %                   17.3 s, 16.7 s
+#: 55-84 deg     96     -0.80 %, -0.55 % (to -4.6 %)       78.4 s, 33.1 s
+#: 84-90 deg     24     +0.07 %, +0.13 %                   28.4 s, 7.2 s
 #: ============  =====  =================================  =====================
 #:
-#: (down, up). Near the vertical the default chain's optimum is the faster one (from the paper
-#: start or, where its optimum is slower than the S-curve, the S-curve starts); below 55 deg the
-#: two are the same on average (-0.06 % to -0.16 % at 50 deg).
+#: (means, down and up). With both starts, on 55-84 deg: -0.81 % and -0.60 % on average (to
+#: -4.56 %), in 113 s instead of 78 s. Near the vertical the chain's optimum is the faster one;
+#: below 55 deg the two are the same on average. The default plan was not slower than the chain
+#: without the cold start on any of the 174 tasks, but not by construction: a cold optimum that
+#: clears the bar skips the S-curve starts, which that chain solves when its paper-start optimum
+#: does not clear it.
 STEEP_LINES = (55.0, 84.0)
 
 
