@@ -21,7 +21,7 @@ import numpy as np
 
 from ..check import binding_constraints
 from ..model import Cylinder, Task
-from .table import ResultTable, key_of, progress
+from .table import ResultTable, run_cases
 
 MAP_METHODS = ("paper", "optimal", "paper-as-printed")
 
@@ -59,15 +59,6 @@ def _reduction(d, base):
     return None if d is None else 100.0 * (1.0 - d / base)
 
 
-def _run_cases(table: ResultTable, cases: list, label: str, one_case) -> None:
-    done = table.done()
-    todo = [c for c in cases if key_of(c, table.key) not in done]
-    progress(len(cases) - len(todo), len(cases), label)
-    for i, case in enumerate(todo):
-        table.append(one_case(case))
-        progress(len(cases) - len(todo) + i + 1, len(cases), label)
-
-
 def run_efficiency_map(out: str, quick: bool, radius: float = 0.008, height: float = 0.2) -> str:
     from .. import plan
 
@@ -87,7 +78,7 @@ def run_efficiency_map(out: str, quick: bool, radius: float = 0.008, height: flo
             row[f"{m}_reduction_pct"] = _reduction(cells[f"{m}_duration"], base.duration)
         return row
 
-    _run_cases(table, [{"dx": x, "dz": z, "radius": radius} for x, z in map_grid(quick)], "efficiency map", one_case)
+    run_cases(table, [{"dx": x, "dz": z, "radius": radius} for x, z in map_grid(quick)], "efficiency map", one_case)
     plot_map(table.rows(), MAP_METHODS, out, "efficiency_map")
     return table.path
 
@@ -116,7 +107,7 @@ def run_robot_map(out: str, quick: bool, radius: float = 0.008, height: float = 
             row["robot_binds"] = "; ".join(binding_constraints(res.check.metrics, task))
         return row
 
-    _run_cases(table, [{"dx": x, "dz": z, "radius": radius} for x, z in robot_grid(quick)], "robot map", one_case)
+    run_cases(table, [{"dx": x, "dz": z, "radius": radius} for x, z in robot_grid(quick)], "robot map", one_case)
     plot_map(table.rows(), ("robot",), out, "efficiency_map", title={"robot": "optimal --robot panda"})
     return table.path
 

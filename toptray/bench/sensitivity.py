@@ -21,7 +21,7 @@ import numpy as np
 
 from ..check import binding_constraints
 from ..model import PAPER_DELTA, Cylinder, Limits, Task
-from .table import ResultTable, key_of, progress
+from .table import ResultTable, run_cases
 
 METHODS = ("scurve", "paper", "optimal")
 LIMIT_NAMES = tuple(f.name for f in dataclasses.fields(Limits))
@@ -57,11 +57,8 @@ def run_sensitivity(out: str, quick: bool) -> str:
     from .. import plan
 
     table = ResultTable(os.path.join(out, "sensitivity.csv"), COLUMNS, ["parameter", "value"])
-    cases = sensitivity_cases(quick)
-    done = table.done()
-    todo = [c for c in cases if key_of(c, table.key) not in done]
-    progress(len(cases) - len(todo), len(cases), "sensitivity")
-    for i, case in enumerate(todo):
+
+    def one_case(case):
         task = task_of(case)
         row = {**case, "h_over_r": task.body.height / task.body.radius}
         results = {m: plan(task, m) for m in METHODS}
@@ -75,8 +72,9 @@ def run_sensitivity(out: str, quick: bool) -> str:
             row[f"{m}_reduction_pct"] = None if (d is None or base is None) else 100.0 * (1.0 - d / base)
         if results["optimal"].ok:
             row["optimal_binds"] = "; ".join(binding_constraints(results["optimal"].check.metrics, task))
-        table.append(row)
-        progress(len(cases) - len(todo) + i + 1, len(cases), "sensitivity")
+        return row
+
+    run_cases(table, sensitivity_cases(quick), "sensitivity", one_case)
     plot_sensitivity(table.rows(), out)
     return table.path
 

@@ -23,7 +23,7 @@ import numpy as np
 
 from ..model import Cylinder, Task
 from ..planners.optimal import steep_line
-from .table import ResultTable, key_of, progress
+from .table import ResultTable, run_cases
 
 VARIANTS = {"default": {}, "paper_chain": {"steep_cold_start": False}, "cold": {"warm_start": "cold"}}
 #: (radius [m], height [m], line length [m]) of the objects and lines
@@ -54,25 +54,22 @@ def run_steep(out: str, quick: bool) -> str:
     from .. import Status, plan
 
     table = ResultTable(os.path.join(out, "steep_lines.csv"), COLUMNS, ["elevation_deg", "radius", "height", "distance"])
-    cases = steep_cases(quick)
-    done = table.done()
-    todo = [c for c in cases if key_of(c, table.key) not in done]
-    progress(len(cases) - len(todo), len(cases), "steep_lines")
-    for i, case in enumerate(todo):
+
+    def one_case(case):
         task = task_of(case)
         row = {**case, "steep": steep_line(task)}
         for name, options in VARIANTS.items():
             res = plan(task, "optimal", **options)
-            ok = res.status is Status.OPTIMAL
             row[f"{name}_status"] = res.status.value
-            row[f"{name}_duration"] = res.duration if ok else None
+            row[f"{name}_duration"] = res.duration if res.status is Status.OPTIMAL else None
             row[f"{name}_time"] = res.solve_time
         base = row["paper_chain_duration"]
         for name in ("default", "cold"):
             d = row[f"{name}_duration"]
             row[f"{name}_vs_paper_chain_pct"] = None if (d is None or base is None) else 100.0 * (d / base - 1.0)
-        table.append(row)
-        progress(len(cases) - len(todo) + i + 1, len(cases), "steep_lines")
+        return row
+
+    run_cases(table, steep_cases(quick), "steep_lines", one_case)
     plot_steep(table.rows(), out)
     return table.path
 

@@ -73,3 +73,14 @@ class ResultTable:
             w.writerow({k: fmt(row.get(k)) for k in self.columns})
             f.flush()
             os.fsync(f.fileno())
+
+
+def run_cases(table: ResultTable, cases: list, label: str, one_case) -> None:
+    """Append ``one_case(case)`` (a row) for every case of ``cases`` not yet in ``table``, with
+    the progress bar ``label``: an interrupted run resumes where it stopped."""
+    done = table.done()
+    todo = [c for c in cases if key_of(c, table.key) not in done]
+    progress(len(cases) - len(todo), len(cases), label)
+    for i, case in enumerate(todo):
+        table.append(one_case(case))
+        progress(len(cases) - len(todo) + i + 1, len(cases), label)
