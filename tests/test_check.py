@@ -42,6 +42,21 @@ def test_tighter_limits_are_reported():
     assert f"by {excess:.2g} relative" in speed
 
 
+def test_the_summary_shows_the_first_violations_and_counts_the_others():
+    """A plan checked against limits ten times tighter breaks every kinematic limit (and the
+    contact, for a narrower object): the one-line summary names three, counts the others."""
+    task = line_task("horizontal")
+    res = plan(task, "paper")
+    tight = Task(task.delta, Cylinder(0.002, 0.3), Limits(velocity=0.06, acceleration=1.3, jerk=650.0,
+                                                           angular_velocity=0.26, angular_acceleration=0.9,
+                                                           angular_jerk=600.0))
+    rep = check_samples(res.trajectory.sample_1khz(), tight)
+    assert len(rep.violations) >= 5
+    text = rep.summary()
+    assert text == "failed: " + "; ".join(rep.violations[:3]) + f"; and {len(rep.violations) - 3} more"
+    assert rep.summary(shown=len(rep.violations)) == "failed: " + "; ".join(rep.violations)
+
+
 def test_wrong_target_and_nan_are_reported():
     task = line_task("horizontal")
     res = plan(task, "scurve")

@@ -55,10 +55,14 @@ class CheckReport:
     metrics: dict = field(default_factory=dict)
     violations: list = field(default_factory=list)
 
-    def summary(self) -> str:
+    def summary(self, shown: int = 3) -> str:
+        """"passed", or "failed: " and the first ``shown`` violations (the count of the others
+        after them; :attr:`violations` has them all): a line for a message, also when a wild
+        iterate breaks every bound."""
         if self.passed:
             return "passed"
-        return "failed: " + "; ".join(self.violations)
+        more = len(self.violations) - shown
+        return "failed: " + "; ".join(self.violations[:shown]) + (f"; and {more} more" if more > 0 else "")
 
 
 def contact_quantities(smp: Samples, task: Task) -> dict:
