@@ -266,6 +266,18 @@ def test_torque_rates_between_the_nodes_are_tightened():
     assert res.check.metrics["max_joint_torque_rate_ratio_all"] <= 1.0 + 5e-2
 
 
+@pytest.mark.slow
+def test_a_bound_exceeded_again_is_tightened_harder_and_the_plan_passes():
+    """A random task (seed 2, the 24th of 40): between the robot mesh's points the contact excess
+    moved with every re-solve (1.0017, 1.0047, 1.0025, 1.0017, 1.0012 with the margin tightened
+    by rho^1.2 each time), the five rounds ran out and the plan failed the check (angular
+    acceleration 1.6e-6 over its limit). A bound exceeded again is now tightened with a doubled
+    exponent (REPEAT_OVERSHOOT_FACTOR), and the plan passes within the rounds."""
+    task = Task(np.array([-0.11587064, 0.54100495, -0.01270231]), Cylinder(0.01137995, 0.14100435))
+    res = plan(task, "optimal", robot="panda")
+    assert res.status.value == "optimal" and res.check.passed, res.message
+
+
 def test_consistent_joint_guess_is_an_exact_chain_ending_at_rest():
     """The warm start's joint states are the exact cubics of its jerks (integrated here by
     JerkSegments, not by the code under test) and end at rest at the last IK position; an IK

@@ -80,15 +80,15 @@ TIGHTEN_TARGET = 1e-6
 TIGHTEN_OVERSHOOT = 1.2
 
 
-def tightened(bound: float, rho: float) -> float:
+def tightened(bound: float, rho: float, overshoot: float = TIGHTEN_OVERSHOOT) -> float:
     """A bound exceeded by the ratio rho at 1 kHz, tightened for the next solve: bound /
-    rho ** TIGHTEN_OVERSHOOT, and 1e-7 relative more so that the re-solve does not land on it."""
-    return bound / rho**TIGHTEN_OVERSHOOT * (1.0 - 1e-7)
+    rho ** overshoot, and 1e-7 relative more so that the re-solve does not land on it."""
+    return bound / rho**overshoot * (1.0 - 1e-7)
 
 
-def tightened_margin(margin: float, rho: float) -> float:
+def tightened_margin(margin: float, rho: float, overshoot: float = TIGHTEN_OVERSHOOT) -> float:
     """The contact margin F for a contact excess rho: the support (1 - F) is :func:`tightened`."""
-    return 1.0 - tightened(1.0 - margin, rho)
+    return 1.0 - tightened(1.0 - margin, rho, overshoot)
 MAX_ROUNDS = 5
 #: lines whose elevation |theta| lies in this range [deg] are also solved from the ``cold`` start
 #: (after the requested one, whatever its optimum), and the faster converged optimum is kept.

@@ -37,6 +37,7 @@ Procedure:
 
 from __future__ import annotations
 
+import collections
 import math
 import time
 from dataclasses import asdict, replace
@@ -52,12 +53,18 @@ from ..robot.ik import joint_limit_margin, solve_ik, solve_ik_pose, tray_pose
 from ..robot.ocp import NJ, ROBOT_ATTEMPTS, get_robot_ocp
 from ..robot.panda import DEFAULT_TRAY_OFFSET, load_panda, ready_configuration
 from ..robot.trajectory import JointTrajectory, torque_rates
-from .optimal import (DEFAULT_INTERIOR, MAX_ROUNDS, TIGHTEN_TARGET, TIME_LIMIT, Budget, plan_optimal, tightened,
-                      tightened_margin)
+from .optimal import (DEFAULT_INTERIOR, MAX_ROUNDS, TIGHTEN_OVERSHOOT, TIGHTEN_TARGET, TIME_LIMIT, Budget, plan_optimal,
+                      tightened, tightened_margin)
 
 #: the base centre may leave the line between the points where the OCP holds it on the line;
 #: 0.1 mm is the Panda's pose repeatability (Franka datasheet: +-0.1 mm)
 LINE_TOL = 1e-4
+#: a bound of the robot NLP exceeded at 1 kHz again after it was tightened is tightened with the
+#: exponent (:data:`toptray.planners.optimal.TIGHTEN_OVERSHOOT`) times this per earlier round:
+#: between the points of the coarse robot mesh the excess moves with the optimum and need not
+#: shrink (a random task ran out of rounds with contact excesses 1.0017, 1.0047, 1.0025, 1.0017,
+#: 1.0012 and failed the check)
+REPEAT_OVERSHOOT_FACTOR = 2.0
 N_CRUISE = 4
 #: intervals per phase of the robot NLP: its Hessian costs ~1 ms per stage (RNEA, its
 #: directional derivative and the frame kinematics, assembled stage-wise; 2.5 ms through
@@ -348,6 +355,13 @@ def _solve_rounds(ocp, rob, task, q0, w0, h_ref, ramp_max, max_rounds, first_tri
     pos_margin = np.zeros(NJ)
     rounds, lam, traj, sol, first_converged = [], None, None, None, False
     budget = budget or Budget(math.inf, math.inf)
+    repeats = collections.Counter()  # rounds that have tightened each bound so far
+
+    def overshoot(name: str) -> float:
+        """The tightening exponent of a bound exceeded again: doubled with every repeat."""
+        n = repeats[name]
+        repeats[name] += 1
+        return TIGHTEN_OVERSHOOT * REPEAT_OVERSHOOT_FACTOR**n
 
     def record(status, success):
         """The round of the current solve ``sol`` by ``attempt``, with the bounds it was solved with."""
@@ -398,16 +412,16 @@ def _solve_rounds(ocp, rob, task, q0, w0, h_ref, ramp_max, max_rounds, first_tri
         pos_out = bool(np.any(over > 0.0))
         pos_margin = pos_margin + 2.0 * np.maximum(over, 0.0)
         if rho_dq > 1 + TIGHTEN_TARGET:
-            velocity_scale = tightened(velocity_scale, rho_dq)
+            velocity_scale = tightened(velocity_scale, rho_dq, overshoot("joint velocity"))
         if not pos_out and all(r <= 1 + TIGHTEN_TARGET for r in (rho_dq, rho_contact, rho_tau, rho_rate, *rho.values())):
             break
         if rho_contact > 1 + TIGHTEN_TARGET:
-            margin = tightened_margin(margin, rho_contact)
+            margin = tightened_margin(margin, rho_contact, overshoot("contact"))
         if rho_tau > 1 + TIGHTEN_TARGET:
-            torque_scale = tightened(torque_scale, rho_tau)
+            torque_scale = tightened(torque_scale, rho_tau, overshoot("torque"))
         if rho_rate > 1 + TIGHTEN_TARGET:
-            rate_scale = tightened(rate_scale, rho_rate)
-        changes = {k: tightened(getattr(limits, k), r) for k, r in rho.items() if r > 1 + TIGHTEN_TARGET}
+            rate_scale = tightened(rate_scale, rho_rate, overshoot("torque rate"))
+        changes = {k: tightened(getattr(limits, k), r, overshoot(k)) for k, r in rho.items() if r > 1 + TIGHTEN_TARGET}
         if changes:
             limits = replace(limits, **changes)
         w0, lam = sol["w"], sol["lam"]
