@@ -121,7 +121,7 @@ def judged(task, method, **options):
     note(f"planned with {method} {options or ''}: {reproducer(task)}")
     res = plan(task, method, **options)
     if time.perf_counter() - t0 > SLOW_PLAN:
-        OUTCOMES[f"  slow {method} plan ({time.perf_counter() - t0:.0f} s, {res.status.value}): {describe(task)}"] += 1
+        OUTCOMES[f"  slow {method} plan ({time.perf_counter() - t0:.0f} s, {res.status.value}, {options}): {reproducer(task)}"] += 1
     assert isinstance(res.status, Status)
     if res.ok:
         assert res.check is not None and res.check.passed, res.check.summary()
@@ -152,6 +152,32 @@ def test_every_method_verified_or_explained(task):
     feasible = [r.duration for m, r in results.items() if m != "optimal" and r.ok]
     if results["optimal"].ok and feasible:  # optimal is never slower than a feasible analytic plan
         assert results["optimal"].duration <= min(feasible) * (1 + NEVER_SLOWER_TOL)
+
+
+@st.composite
+def robot_tasks(draw):
+    """Lines in any direction from the tray's place in the ready configuration, 2 cm - 0.6 m,
+    objects and limits around the paper's (radius 3-20 mm, height 5-40 cm, friction 0.2-1.5,
+    limits scaled by 0.3-3, margins 0-0.3). Many of them leave the Panda's workspace: those
+    must be found unreachable with the place, before a solve."""
+    el, az = draw(st.floats(-math.pi / 2, math.pi / 2)), draw(st.floats(0.0, 2 * math.pi))
+    u = np.array([math.cos(el) * math.cos(az), math.cos(el) * math.sin(az), math.sin(el)])
+    body = Cylinder(draw(log_uniform(3e-3, 0.02)), draw(log_uniform(0.05, 0.4)), friction=draw(log_uniform(0.2, 1.5)))
+    base = Limits()
+    limits = Limits(**{k: getattr(base, k) * draw(log_uniform(0.3, 3.0)) for k in base.__dataclass_fields__})
+    margin = draw(st.one_of(st.just(0.0), st.floats(0.0, 0.3)))
+    return Task(draw(log_uniform(0.02, 0.6)) * u, body, limits, margin=margin)
+
+
+@pytest.mark.slow
+@examples(3)
+@given(robot_tasks())
+def test_robot_plans_verified_or_explained(task):
+    """The robot plan's contract (joint-space NLP, 1 kHz Cartesian and joint checks): a verified
+    plan or a typed failure with its reason. Found by 65 seeded random robot tasks: a plan that
+    ran out of tightening rounds and failed the check
+    (toptray.planners.robot_optimal.REPEAT_OVERSHOOT_FACTOR)."""
+    judged(task, "optimal", robot="panda")
 
 
 # --- monotonicity: more room never makes a plan slower ------------------------------------

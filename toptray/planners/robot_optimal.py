@@ -19,8 +19,9 @@ Procedure:
    tray-level planner does: the contact margin, the Cartesian limits, the torque limits
    (``torque_scale``), the torque-rate limits (``rate_scale``; exact rates,
    :func:`toptray.robot.trajectory.torque_rates`) and the joint velocity limits
-   (``velocity_scale``) are divided by their measured excess on the exact 1 kHz samples and
-   the problem is re-solved with a primal-dual warm start. Every solve tries the solvers of :data:`toptray.robot.ocp.ROBOT_ATTEMPTS` in
+   (``velocity_scale``) are divided by their measured excess rho on the exact 1 kHz samples
+   (by rho^(1.2 * 2^k) for a bound that k earlier rounds have tightened already,
+   :data:`REPEAT_OVERSHOOT_FACTOR`) and the problem is re-solved with a primal-dual warm start. Every solve tries the solvers of :data:`toptray.robot.ocp.ROBOT_ATTEMPTS` in
    turn until one converges (the first solve of a start leaves :data:`LAST_RESORT` for step 5).
 5. **Second start.** If no try of the first solve converged, steps 3-4 are repeated from the
    tray-level plan of the other analytic warm start (``scurve`` after ``paper`` and vice versa);
