@@ -158,8 +158,8 @@ def test_every_method_verified_or_explained(task):
 def robot_tasks(draw):
     """Lines in any direction from the tray's place in the ready configuration, 2 cm - 0.6 m,
     objects and limits around the paper's (radius 3-20 mm, height 5-40 cm, friction 0.2-1.5,
-    limits scaled by 0.3-3, margins 0-0.3). Many of them leave the Panda's workspace: those
-    must be found unreachable with the place, before a solve."""
+    limits scaled by 0.3-3, margins 0-0.3). Lines that leave the Panda's workspace are typed
+    failures with their reason, like any other."""
     el, az = draw(st.floats(-math.pi / 2, math.pi / 2)), draw(st.floats(0.0, 2 * math.pi))
     u = np.array([math.cos(el) * math.cos(az), math.cos(el) * math.sin(az), math.sin(el)])
     body = Cylinder(draw(log_uniform(3e-3, 0.02)), draw(log_uniform(0.05, 0.4)), friction=draw(log_uniform(0.2, 1.5)))
