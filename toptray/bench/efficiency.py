@@ -21,7 +21,7 @@ import numpy as np
 
 from ..check import binding_constraints
 from ..model import Cylinder, Task
-from .table import ResultTable, run_cases
+from .table import ResultTable, change_pct, reduction_pct, run_cases
 
 MAP_METHODS = ("paper", "optimal", "paper-as-printed")
 
@@ -55,10 +55,6 @@ def plan_columns(res, name: str) -> dict:
     }
 
 
-def _reduction(d, base):
-    return None if d is None else 100.0 * (1.0 - d / base)
-
-
 def run_efficiency_map(out: str, quick: bool, radius: float = 0.008, height: float = 0.2) -> str:
     from .. import plan
 
@@ -75,7 +71,7 @@ def run_efficiency_map(out: str, quick: bool, radius: float = 0.008, height: flo
         for m in MAP_METHODS:
             cells = plan_columns(plan(task, m), m)
             row.update(cells)
-            row[f"{m}_reduction_pct"] = _reduction(cells[f"{m}_duration"], base.duration)
+            row[f"{m}_reduction_pct"] = reduction_pct(cells[f"{m}_duration"], base.duration)
         return row
 
     run_cases(table, [{"dx": x, "dz": z, "radius": radius} for x, z in map_grid(quick)], "efficiency map", one_case)
@@ -99,11 +95,11 @@ def run_robot_map(out: str, quick: bool, radius: float = 0.008, height: float = 
         t0 = time.perf_counter()
         res = plan(task, "optimal", robot="panda")
         row = {**case, "scurve_duration": base.duration, "optimal_duration": tray.duration,
-               "optimal_reduction_pct": _reduction(tray.duration, base.duration),
+               "optimal_reduction_pct": reduction_pct(tray.duration, base.duration),
                **plan_columns(res, "robot"), "robot_time": time.perf_counter() - t0, "robot_message": res.message}
         if res.ok:
-            row["robot_reduction_pct"] = _reduction(res.duration, base.duration)
-            row["robot_over_tray_pct"] = 100.0 * (res.duration / tray.duration - 1.0)
+            row["robot_reduction_pct"] = reduction_pct(res.duration, base.duration)
+            row["robot_over_tray_pct"] = change_pct(res.duration, tray.duration)
             row["robot_binds"] = "; ".join(binding_constraints(res.check.metrics, task))
         return row
 

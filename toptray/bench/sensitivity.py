@@ -21,7 +21,7 @@ import numpy as np
 
 from ..check import binding_constraints
 from ..model import PAPER_DELTA, Cylinder, Limits, Task
-from .table import ResultTable, run_cases
+from .table import ResultTable, reduction_pct, run_cases
 
 METHODS = ("scurve", "paper", "optimal")
 LIMIT_NAMES = tuple(f.name for f in dataclasses.fields(Limits))
@@ -68,8 +68,7 @@ def run_sensitivity(out: str, quick: bool) -> str:
             row[f"{m}_check"] = None if res.check is None else res.check.passed
         base = row["scurve_duration"]
         for m in ("paper", "optimal"):
-            d = row[f"{m}_duration"]
-            row[f"{m}_reduction_pct"] = None if (d is None or base is None) else 100.0 * (1.0 - d / base)
+            row[f"{m}_reduction_pct"] = reduction_pct(row[f"{m}_duration"], base)
         if results["optimal"].ok:
             row["optimal_binds"] = "; ".join(binding_constraints(results["optimal"].check.metrics, task))
         return row

@@ -23,7 +23,7 @@ import numpy as np
 
 from ..model import Cylinder, Task
 from ..planners.optimal import steep_line
-from .table import ResultTable, run_cases
+from .table import ResultTable, change_pct, run_cases
 
 VARIANTS = {"default": {}, "paper_chain": {"steep_cold_start": False}, "cold": {"warm_start": "cold"}}
 #: (radius [m], height [m], line length [m]) of the objects and lines
@@ -65,8 +65,7 @@ def run_steep(out: str, quick: bool) -> str:
             row[f"{name}_time"] = res.solve_time
         base = row["paper_chain_duration"]
         for name in ("default", "cold"):
-            d = row[f"{name}_duration"]
-            row[f"{name}_vs_paper_chain_pct"] = None if (d is None or base is None) else 100.0 * (d / base - 1.0)
+            row[f"{name}_vs_paper_chain_pct"] = change_pct(row[f"{name}_duration"], base)
         return row
 
     run_cases(table, steep_cases(quick), "steep_lines", one_case)

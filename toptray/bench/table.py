@@ -32,6 +32,16 @@ def fmt(x) -> str:
     return "" if x is None else str(x)
 
 
+def reduction_pct(d, base):
+    """100 (1 - d / base) [%]: how much shorter a duration d [s] is than base; None if either is."""
+    return None if (d is None or base is None) else 100.0 * (1.0 - d / base)
+
+
+def change_pct(d, base):
+    """100 (d / base - 1) [%]: how much longer a duration d [s] is than base; None if either is."""
+    return None if (d is None or base is None) else 100.0 * (d / base - 1.0)
+
+
 def key_of(case: dict, key) -> tuple:
     return tuple(fmt(case[k]) for k in key)
 
