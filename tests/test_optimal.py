@@ -443,6 +443,36 @@ def test_a_line_that_is_not_steep_has_no_cold_start():
     assert "cold" not in {r["start"] for r in res.info["rounds"]}
 
 
+def test_without_the_level_start_a_slower_tilted_optimum_is_kept():
+    """``level_start=False`` (the robot's warm-start re-plans): when the tilted starts' optimum is
+    slower than the analytic plans, the level-tray start and its polish are not solved, and the
+    converged tilted optimum is the result. The task: 0.3 m sideways at N = 6 with every limit slowed
+    down by s = 1.5 (v / s, a / s^2, j / s^3), where the tilted optimum is 0.1 % behind the
+    S-curve, so that by default the level-tray start is solved too."""
+    from dataclasses import replace
+
+    from toptray.planners.optimal import POLISH_START, plan_optimal
+
+    task = Task(np.array([0.0, 0.3, 0.0]), Cylinder(0.008, 0.2))
+    lim, s = task.limits, 1.5
+    task = task.replace(limits=replace(lim, velocity=lim.velocity / s, angular_velocity=lim.angular_velocity / s,
+                                       acceleration=lim.acceleration / s**2,
+                                       angular_acceleration=lim.angular_acceleration / s**2,
+                                       jerk=lim.jerk / s**3, angular_jerk=lim.angular_jerk / s**3))
+
+    def starts(info):
+        return {(r["start"], r["tilt"]) for r in info["rounds"]}
+
+    full, full_info = plan_optimal(task, N=6, refine=False, steep_cold_start=False)
+    tilted, tilted_info = plan_optimal(task, N=6, refine=False, steep_cold_start=False, level_start=False)
+    level = {("scurve", False), (POLISH_START, True)}
+    assert level <= starts(full_info), "the task no longer needs the level start: pick another"
+    assert not level & starts(tilted_info)
+    assert tilted_info["rounds"][-1]["success"] and tilted_info["iterations"] < full_info["iterations"]
+    # the level start can only make the default plan faster
+    assert full.duration <= tilted.duration * (1 + 1e-12)
+
+
 def test_a_stalled_quasi_newton_try_is_finished_by_the_exact_hessian(monkeypatch):
     """A quasi-Newton try that ends at IPOPT's acceptable level (a stall, made to happen here
     by loose acceptable criteria) is reported as not converged and finished from where it

@@ -183,6 +183,25 @@ def test_the_robot_warm_start_skips_the_cold_start_of_steep_lines(monkeypatch):
     assert seen == [False]
 
 
+def test_the_robot_warm_start_replans_leave_out_the_level_start(monkeypatch):
+    """The first tray-level plan of the robot's warm start (its duration is the tray-level
+    optimum of ``info``) keeps the level-tray start; the re-plans with the scaled-down limits are
+    guesses only and are made without it (robot_optimal.REPLAN_LEVEL_START)."""
+    import toptray.planners.robot_optimal as robot_optimal
+
+    seen = []
+    plan_optimal = robot_optimal.plan_optimal
+
+    def spy(task, **kwargs):
+        seen.append(kwargs.get("level_start", True))
+        return plan_optimal(task, **kwargs)
+
+    monkeypatch.setattr(robot_optimal, "plan_optimal", spy)
+    res = plan(paper_task(), "optimal", robot="panda", max_rounds=0)
+    assert res.trajectory is not None and robot_optimal.REPLAN_LEVEL_START is False
+    assert len(seen) >= 2 and seen[0] is True and set(seen[1:]) == {False}
+
+
 def test_every_robot_interval_has_a_positive_lower_bound(monkeypatch):
     """Two nodes one interval apart that coincide (a zero-length interval) repeat each other's
     line equalities: every solve of a robot plan bounds every interval below by MIN_INTERVAL of

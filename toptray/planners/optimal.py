@@ -398,6 +398,7 @@ def plan_optimal(
     iteration_budget: int = ITERATION_BUDGET,
     refine: bool = True,
     steep_cold_start: bool = True,
+    level_start: bool = True,
 ):
     """The time-optimal plan on the mesh of N intervals per phase (see the module docstring).
 
@@ -408,7 +409,10 @@ def plan_optimal(
     ``info["rounds"]`` lists the solves of both (each round with its ``N``). Returns
     (trajectory, info); ``time_limit`` None: no limit. ``steep_cold_start``: on a steep line
     (:data:`STEEP_LINES`) also solve the ``cold`` start (off for the robot's warm start, see
-    :mod:`toptray.planners.robot_optimal`)."""
+    :mod:`toptray.planners.robot_optimal`). ``level_start``: should the tilted starts' optimum be
+    slower than the analytic plans, also solve the level-tray start (and its tilted polish), so
+    that the result is never slower than the S-curve (off for the robot's warm-start re-plans,
+    which are guesses only)."""
     options.choice("solver", solver, ("ipopt", "fatrop"))
     options.choice("warm start", warm_start, ("paper", "scurve", "cold"))
     N, interior = options.integer("mesh size N", N, 2), options.integer("interior points", interior, 0)
@@ -417,9 +421,10 @@ def plan_optimal(
     time_limit = options.time_limit(time_limit)
     tilt, roll, refine = (options.flag(n, v) for n, v in (("tilt", tilt), ("roll", roll), ("refine", refine)))
     steep_cold_start = options.flag("steep cold start", steep_cold_start)
+    level_start = options.flag("level start", level_start)
     t0 = time.monotonic()
     traj, info, slower = _plan_on_mesh(task, N, interior, solver, warm_start, tilt, roll, max_rounds, time_limit,
-                                       iteration_budget, steep_cold_start)
+                                       iteration_budget, steep_cold_start, level_start)
     for r in info["rounds"]:
         r["N"] = N
     time_left, iterations_left = time_limit - (time.monotonic() - t0), iteration_budget - info["iterations"]
@@ -427,7 +432,7 @@ def plan_optimal(
         return traj, info
     try:
         fine_traj, fine, fine_slower = _plan_on_mesh(task, 2 * N, interior, solver, warm_start, tilt, roll, max_rounds,
-                                                     time_left, iterations_left, steep_cold_start)
+                                                     time_left, iterations_left, steep_cold_start, level_start)
     except Infeasible:
         fine_traj, fine, fine_slower = None, None, True
     if fine is not None:
@@ -454,7 +459,8 @@ def plan_optimal(
 
 
 def _plan_on_mesh(task: Task, N: int, interior: int, solver: str, warm_start: str, tilt: bool, roll: bool,
-                  max_rounds: int, time_limit: float, iteration_budget: int, steep_cold_start: bool = True):
+                  max_rounds: int, time_limit: float, iteration_budget: int, steep_cold_start: bool = True,
+                  level_start: bool = True):
     """:func:`plan_optimal` on one mesh (its options checked there): (trajectory, info, slower
     than the analytic bar)."""
     budget = Budget(time_limit, iteration_budget)
@@ -475,7 +481,7 @@ def _plan_on_mesh(task: Task, N: int, interior: int, solver: str, warm_start: st
             starts.append(("cold", True))
         if tilt and ref_name != "scurve":
             starts.append(("scurve", True))
-        if tilt:
+        if tilt and level_start:
             starts.append(("scurve", False))
     all_rounds, best, timed_out = [], None, False
     last_usable = None  # the last start's iterate that was finite (shown when no start converges)

@@ -78,6 +78,14 @@ REACH_POINTS = 41
 #: range ((0.1, +-0.3) and (0.2, +-0.3) m), with it the robot's T* changed by -0.16 %, +0.05 %,
 #: +0.34 % and 0 %, and their plans took 27.9 s instead of 19.4 s (one run each)
 STEEP_COLD_START = False
+#: the re-plans of the warm start (:func:`_reference_for_robot`) are guesses: they need not
+#: clear the analytic bar, so the level-tray start and its polish are left out
+#: (``plan_optimal(level_start=False)``; the first tray-level plan keeps them). Measured with
+#: ``compile=True``: the same robot plans (iterations and T* to the last digit) on the seven robot
+#: regression lines, the 20 lines of the robot map and 17 of 18 reachable random tasks (one
+#: -0.019 %), and the time outside the robot NLP 6.0 -> 4.7 s (seven lines), 10.4 -> 9.2 s
+#: (robot map) and 18.1 -> 14.5 s (random tasks; the 0.3 m sideways line 1.4 -> 0.7 s)
+REPLAN_LEVEL_START = False
 #: largest tray tilt [deg] of a start configuration: the object must stand on a level tray at
 #: rest (0.01 deg would move the CoP of the paper's cylinder by 0.2 % of its radius)
 START_TILT_TOL = 1e-4
@@ -294,8 +302,9 @@ def _reference_for_robot(rob, task, q0, tray_traj, N, n_cruise, interior, solver
     scaled down by the joint limits' excess along it (velocity limits by the joint-velocity
     excess, acceleration by the acceleration/torque excess, jerk by the jerk/torque-rate
     excess), until the joint limits hold along it or ``rounds`` plans have been evaluated
-    (``rounds`` - 1 re-plans), none begun once ``budget`` is out of time; a start within the
-    joint limits keeps IPOPT out of the far infeasible region."""
+    (``rounds`` - 1 re-plans, without the level-tray start: :data:`REPLAN_LEVEL_START`), none
+    begun once ``budget`` is out of time; a start within the joint limits keeps IPOPT out of the
+    far infeasible region."""
     lim = task.limits
     best = None
     for i in range(rounds):
@@ -314,7 +323,7 @@ def _reference_for_robot(rob, task, q0, tray_traj, N, n_cruise, interior, solver
         try:
             tray_traj, _ = plan_optimal(task.replace(limits=lim), N=N, interior=interior, solver=solver,
                                         warm_start=warm_start, tilt=tilt, refine=False, time_limit=_tray_time_limit(budget),
-                                        steep_cold_start=STEEP_COLD_START)
+                                        steep_cold_start=STEEP_COLD_START, level_start=REPLAN_LEVEL_START)
         except Infeasible:
             break
     return best
