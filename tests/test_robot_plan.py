@@ -464,6 +464,32 @@ def test_a_failed_robot_solve_is_followed_by_the_next_solver_in_order(monkeypatc
 
 
 @pytest.mark.slow
+def test_a_tightening_round_stopped_at_the_warm_start_cap_is_finished_by_the_next_try(monkeypatch):
+    """The primal-dual warm start of a tightening round stops at its own cap
+    (ROBOT_WARM_MAX_ITER, here 3 instead of 150: the paper's experiment's first tightening round
+    takes about 11): the round is re-solved by the first try of ROBOT_ATTEMPTS from the same
+    point, which converges, and the plan passes both checks."""
+    import toptray.planners.robot_optimal as rp
+    import toptray.robot.ocp as robot_ocp
+    from toptray.planners.robot_optimal import DEFAULT_ROBOT_N, N_CRUISE
+    from toptray.robot.panda import load_panda
+
+    monkeypatch.setattr(robot_ocp, "ROBOT_WARM_MAX_ITER", 3)
+    task = paper_task()
+    fresh = robot_ocp.RobotOCP(load_panda(task.body), DEFAULT_ROBOT_N, 2, N_CRUISE)
+    monkeypatch.setattr(rp, "get_robot_ocp", lambda *args, **kwargs: fresh)
+    res = plan(task, "optimal", robot="panda")
+    rounds = res.info["rounds"]
+    first_try = next(iter(robot_ocp.ROBOT_ATTEMPTS))
+    assert len(rounds) >= 3 and len(rounds) % 2 == 1
+    assert [r["attempt"] for r in rounds] == [first_try] + [first_try, "warm start"][::-1] * (len(rounds) // 2)
+    for warm, retry in zip(rounds[1::2], rounds[2::2]):
+        assert warm["iterations"] == 3 and warm["status"].startswith("Maximum_Iterations_Exceeded (warm start")
+        assert retry["success"] and retry["margin"] == warm["margin"] and retry["limits"] == warm["limits"]
+    assert res.status.value == "optimal" and res.check.passed, res.message
+
+
+@pytest.mark.slow
 def test_robot_plan_restarts_from_the_other_tray_level_start_when_no_try_converges(monkeypatch):
     """The first start's solves are made to report no convergence: the plan is made again
     from the ``scurve`` start's tray-level plan, its rounds say so, and it passes the checks."""

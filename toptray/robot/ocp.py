@@ -63,12 +63,19 @@ from ..physics import contact_state
 from .casadi_dynamics import robot_functions
 from .compiled import cached_or_compiled
 
+#: IPOPT's iteration cap of a tightening round's primal-dual warm start: the converged ones took
+#: 5-61 iterations on 80 random tasks (71 rounds) and at most 54 on 32 more, where one ran to the
+#: cap of a robot solve (600, 15 s) and the next try from the same point converged in 109; at
+#: this cap such a round gives way after a quarter of the time, and every round that converges
+#: within it is the same solve
+ROBOT_WARM_MAX_ITER = 150
 #: IPOPT options of the robot's tightening rounds: the tray-level primal-dual warm start with the
 #: variables, slacks and multipliers pushed 1e-3 (not 1e-8) into their bounds. A tightening round
 #: of the robot changes the contact margin by about 2 % (N = 6; the tray level's by 0.15 %), so
 #: the previous optimum is well outside the new feasible set; kept 1e-8 from the bounds, IPOPT
 #: then took tiny steps for tens of iterations. Measured (iterations of the first tightening
-#: round): paper's experiment 77 -> 25, the sideways line 31 -> 10, the same T*.
+#: round): paper's experiment 77 -> 25, the sideways line 31 -> 10, the same T*. The warm
+#: solver stops at ROBOT_WARM_MAX_ITER iterations.
 ROBOT_WARM_START_OPTIONS = {k: (1e-3 if ("push" in k or "frac" in k) else v) for k, v in WARM_START_OPTIONS.items()}
 #: IPOPT's iteration cap of one robot solve: the converged first solves measured on 12 lines and
 #: objects took 63-462 iterations (median about 160); a try that fails costs up to this many
@@ -393,7 +400,8 @@ class RobotOCP:
     def warm_solver(self):
         """IPOPT with the primal-dual warm start (see :attr:`toptray.ocp.TrayOCP.warm_solver`)."""
         if self._warm_solver is None:
-            self._warm_solver = solver_variant("robot_ocp_warm", self._nlp, self._opts, ROBOT_WARM_START_OPTIONS)
+            self._warm_solver = solver_variant("robot_ocp_warm", self._nlp, self._opts,
+                                               {**ROBOT_WARM_START_OPTIONS, "ipopt.max_iter": ROBOT_WARM_MAX_ITER})
         return self._warm_solver
 
     # ------------------------------------------------------------------ data of one solve
