@@ -473,6 +473,27 @@ def test_without_the_level_start_a_slower_tilted_optimum_is_kept():
     assert full.duration <= tilted.duration * (1 + 1e-12)
 
 
+def test_the_stagewise_hessian_equals_casadis_hessian_of_the_whole_nlp():
+    """IPOPT gets the tray-level NLP's Lagrangian Hessian assembled from the stage functions
+    (toptray.stagewise); the reference is CasADi's own Hessian of the whole NLP (an IPOPT
+    solver built from the same NLP without it), at seeded random points with multipliers of
+    both signs and an objective factor != 1: the same entries to rounding, relative to the
+    largest (they span many decades at random points; measured: bit for bit)."""
+    import casadi as ca
+
+    from toptray.ocp import TrayOCP
+
+    mine = TrayOCP(4, 2)
+    ref = ca.nlpsol("reference", "ipopt", mine._nlp, {"print_time": False, "ipopt.print_level": 0, "ipopt.sb": "yes"})
+    rng = np.random.default_rng(11)
+    for _ in range(3):
+        w, p = rng.normal(size=mine.nw), rng.uniform(0.1, 1.0, size=mine._nlp["p"].shape[0])
+        lam_f, lam_g = rng.uniform(0.1, 2.0), rng.normal(size=mine.ng)
+        H, H0 = (s.get_function("nlp_hess_l")(w, p, lam_f, lam_g).full() for s in (mine.solver, ref))
+        assert np.max(np.abs(np.triu(H) - np.triu(H0))) <= 1e-13 * np.max(np.abs(H0))
+        assert np.max(np.abs(H0)) > 0.0
+
+
 def test_a_stalled_quasi_newton_try_is_finished_by_the_exact_hessian(monkeypatch):
     """A quasi-Newton try that ends at IPOPT's acceptable level (a stall, made to happen here
     by loose acceptable criteria) is reported as not converged and finished from where it

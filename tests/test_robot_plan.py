@@ -337,7 +337,7 @@ def test_consistent_joint_guess_is_an_exact_chain_ending_at_rest():
 
 def test_stagewise_derivatives_equal_casadis_derivatives_of_the_whole_nlp():
     """The robot NLP's Hessian and Jacobian are assembled by hand from per-stage functions
-    (toptray.robot.ocp.stagewise_hessian, stagewise_jacobian); the reference is CasADi's own
+    (toptray.stagewise.stagewise_hessian, stagewise_jacobian); the reference is CasADi's own
     automatic differentiation of the whole NLP graph, on a small mesh with one interior point,
     at seeded random points (multipliers of both signs, an objective factor != 1)."""
     from toptray.robot.ocp import RobotOCP

@@ -37,7 +37,12 @@ u_k = (j_s, j_phi, j_psi, h_k), and the constraints of stage k are the gap
 free time carried by the per-stage controls h_k (the objective sum h_k is stage-separable).
 
 The NLP is built once per shape (N, interior points, solver) and reused: the task enters only
-through parameters and bounds.
+through parameters and bounds. IPOPT gets the Lagrangian's Hessian assembled from one stage's
+Hessian (:func:`toptray.stagewise.stagewise_hessian`; block diagonal in the stage-wise order),
+the same values as CasADi's Hessian of the whole NLP, which CasADi would derive when the solver
+is built: building the NLP takes 0.25-0.28 s instead of 0.48 s at N = 15 (0.13-0.16 s instead
+of 0.23-0.24 s at N = 6), and ``toptray plan`` 0.64-0.67 s instead of 0.92-0.97 s in all; the
+iterates are the same (48 tray-level tasks: every round's iterations and T* to the last digit).
 """
 
 from __future__ import annotations
@@ -55,6 +60,7 @@ import numpy as np
 from .deadline import DeadlineExceeded, IterationDeadline, call_with_deadline
 from .model import Cylinder, Task
 from .physics import contact_state
+from .stagewise import no_final_rows, stage_derivatives, stagewise_hessian
 
 NX = 9  # motion states: (s, s', s''), (phi, phi', phi''), (psi, psi', psi'')
 NXS, NUS = NX + 1, 4  # stage state (motion, interval length h), stage input (3 jerks, dh)
@@ -480,6 +486,11 @@ class TrayOCP:
                 "fatrop.tol": 1e-9,
                 "fatrop.max_iter": 3000,
             }
+        if solver == "ipopt":
+            # the Lagrangian's Hessian from the stage functions (toptray.stagewise): the same
+            # values as CasADi's Hessian of the whole NLP (bit for bit at random points) without
+            # deriving that when the solver is built (see the module docstring)
+            opts["hess_lag"] = stagewise_hessian(stage_derivatives(step, stage_path, no_final_rows(NXS, NP), REG), K)
         opts.update(dict(options))
         self.solver = ca.nlpsol("tray_ocp", solver, nlp, opts)
         if solver == "ipopt":
