@@ -66,9 +66,11 @@ from .compiled import cached_or_compiled
 
 #: IPOPT's iteration cap of a tightening round's primal-dual warm start: the converged ones took
 #: 5-61 iterations on 80 random tasks (71 rounds) and at most 54 on 32 more, where one ran to the
-#: cap of a robot solve (600, 15 s) and the next try from the same point converged in 109; at
-#: this cap such a round gives way after a quarter of the time, and every round that converges
-#: within it is the same solve
+#: cap of a robot solve (600, 15 s) and the next try from the same point converged in 109; the
+#: slow task of the robot property test ran 460 iterations to IPOPT's acceptable level (12.6 s,
+#: not converged), then the next try converged in 130. At this cap both give way after 150
+#: iterations (4 s) and end with the same plans; every round that converges within it is the
+#: same solve
 ROBOT_WARM_MAX_ITER = 150
 #: IPOPT options of the robot's tightening rounds: the tray-level primal-dual warm start with the
 #: variables, slacks and multipliers pushed 1e-3 (not 1e-8) into their bounds. A tightening round
