@@ -6,12 +6,12 @@
    r = 8 mm, from the ready configuration): median over repeats of the NLP time (all rounds)
    and of the whole plan (tray-level warm start, IK, NLP, 1 kHz checks), with the number of
    NLP variables and iterations; the tray-level optimum's time of the same run for the ratio;
-   once with the stage derivatives evaluated by CasADi (the default), once compiled
+   once with the stage derivatives evaluated by CasADi (``compile=False``), once compiled
    (``compile=True``; the first build compiles unless the cache has them).
 2. Four lines: robot T* next to the tray-level T* (same mesh size), how much slower, and the
    constraints that bind (1 kHz ratio to the limit >= 0.999).
-3. Cost of one call of the NLP's Hessian and Jacobian: assembled from per-stage functions (the
-   default; and compiled) against CasADi's derivatives of the whole NLP graph, medians over repeats at a
+3. Cost of one call of the NLP's Hessian and Jacobian: assembled from per-stage functions
+   (evaluated by CasADi; and compiled) against CasADi's derivatives of the whole NLP graph, medians over repeats at a
    seeded random point (the evaluation of the expression graphs does not depend on the values),
    ratio in the same run.
 """
@@ -95,7 +95,7 @@ def main(argv=None) -> int:
     w, p, lam_g = rng.normal(size=stagewise.nw), rng.uniform(0.1, 1.0, size=NP), rng.normal(size=stagewise.ng)
     times = {}
     compiled = get_robot_ocp(DEFAULT_TRAY_OFFSET, *shape, "ipopt", "compiled")
-    for name, ocp in (("CasADi, whole NLP", whole), ("stage-wise (default)", stagewise), ("stage-wise, compiled", compiled)):
+    for name, ocp in (("CasADi, whole NLP", whole), ("stage-wise, CasADi", stagewise), ("stage-wise, compiled", compiled)):
         hess, jac = (ocp.solver.get_function(f) for f in ("nlp_hess_l", "nlp_jac_g"))
         times[name] = (median_time(lambda: hess(w, p, 1.0, lam_g), max(reps, 5) * 4),
                        median_time(lambda: jac(w, p), max(reps, 5) * 4))

@@ -363,31 +363,52 @@ def test_stagewise_derivatives_equal_casadis_derivatives_of_the_whole_nlp():
 @pytest.mark.slow
 def test_compiled_derivatives_equal_the_stagewise_ones_and_load_from_the_cache(tmp_path, monkeypatch):
     """derivatives="compiled": the stage Hessian and Jacobian compiled with the system's C
-    compiler give the values of CasADi's own evaluation of the same functions; a second build
-    loads the cached libraries without calling the compiler (CC set to a missing program)."""
+    compiler give the values of CasADi's own evaluation of the same functions bit for bit (one
+    operation per statement in the same order, no fused multiply-add: compiled.FLAGS); a second
+    build loads the cached libraries without calling the compiler (CC set to a missing
+    program), and so does derivatives="cached", which before the compile used CasADi's."""
     from toptray.robot.ocp import RobotOCP
     from toptray.robot.panda import load_panda
 
     monkeypatch.setenv("TOPTRAY_CACHE", str(tmp_path))
     rob = load_panda(Cylinder(0.008, 0.2))
     # interior=0: the smallest stage functions (node rows only), the quickest compile (~20 s)
-    ref = RobotOCP(rob, N=2, interior=0, n_cruise=1, derivatives="stagewise")
-    fresh = RobotOCP(rob, N=2, interior=0, n_cruise=1, derivatives="compiled")
+    shape = dict(N=2, interior=0, n_cruise=1)
+    ref = RobotOCP(rob, **shape, derivatives="stagewise")
+    before = RobotOCP(rob, **shape, derivatives="cached")
+    assert before.derivatives == "stagewise" and not list(tmp_path.glob("*.so"))
+    fresh = RobotOCP(rob, **shape, derivatives="compiled")
     assert len(list(tmp_path.glob("*.so"))) == 2
     monkeypatch.setenv("CC", str(tmp_path / "no-such-compiler"))
-    cached = RobotOCP(rob, N=2, interior=0, n_cruise=1, derivatives="compiled")
+    cached = RobotOCP(rob, **shape, derivatives="compiled")
+    found = RobotOCP(rob, **shape, derivatives="cached")
+    assert fresh.derivatives == cached.derivatives == found.derivatives == "compiled"
     rng = np.random.default_rng(3)
     w, p = rng.normal(size=ref.nw), rng.uniform(0.1, 1.0, size=ref._nlp["p"].shape[0])
     lam_f, lam_g = 0.9, rng.normal(size=ref.ng)
     H0 = ref.solver.get_function("nlp_hess_l")(w, p, lam_f, lam_g).full()
     J0 = ref.solver.get_function("nlp_jac_g")(w, p)[1].full()
-    for o in (fresh, cached):
+    for o in (before, fresh, cached, found):
         H = o.solver.get_function("nlp_hess_l")(w, p, lam_f, lam_g).full()
         J = o.solver.get_function("nlp_jac_g")(w, p)[1].full()
-        # the same operations in C instead of CasADi's virtual machine: rounding only, relative
-        # to the largest entry (entries span ~15 decades at random points)
-        assert np.max(np.abs(H - H0)) <= 1e-13 * np.max(np.abs(H0))
-        assert np.max(np.abs(J - J0)) <= 1e-13 * np.max(np.abs(J0))
+        assert np.array_equal(H, H0) and np.array_equal(J, J0)
+
+
+def test_a_library_in_the_cache_that_does_not_load_counts_as_missing(tmp_path, monkeypatch):
+    """compiled.cached: None for libraries that are not in the cache, and for a file under a
+    library's name that is not a loadable library (a truncated write): never an error, and
+    nothing is compiled."""
+    import casadi as ca
+
+    from toptray.robot.compiled import cached, cpu_identity, library_name
+
+    monkeypatch.setenv("TOPTRAY_CACHE", str(tmp_path))
+    monkeypatch.setenv("CC", str(tmp_path / "no-such-compiler"))
+    x = ca.SX.sym("x")
+    key = ca.Function("square", [x], [x * x]).serialize().encode()
+    assert cached(["square"], [key]) is None
+    (tmp_path / library_name("square", key, cpu_identity())).write_bytes(b"not a library")
+    assert cached(["square"], [key]) is None
 
 
 def test_a_missing_compiler_is_named(tmp_path, monkeypatch):

@@ -143,7 +143,7 @@ def build_parser() -> argparse.ArgumentParser:
     g.add_argument("--compile", action="store_true",
                    help="evaluate the robot NLP's stage derivatives as compiled C (needs a C compiler; the first plan for "
                    "a tray offset compiles for about 40 s, later ones (any object) load from $TOPTRAY_CACHE or "
-                   "~/.cache/toptray)")
+                   "~/.cache/toptray; without --compile, libraries already there are used: the same plan, bit for bit)")
 
     pc = sub.add_parser("check", help="check a trajectory CSV independently (finite differences of its poses)",
                         formatter_class=argparse.RawDescriptionHelpFormatter,

@@ -93,7 +93,7 @@ def run_robot_map(out: str, quick: bool, radius: float = 0.008, height: float = 
         task = Task(np.array([case["dx"], 0.0, case["dz"]]), Cylinder(radius, height))
         base, tray = plan(task, "scurve"), plan(task, "optimal")
         t0 = time.perf_counter()
-        res = plan(task, "optimal", robot="panda")
+        res = plan(task, "optimal", robot="panda", compile=False)  # times comparable whatever the cache holds
         row = {**case, "scurve_duration": base.duration, "optimal_duration": tray.duration,
                "optimal_reduction_pct": reduction_pct(tray.duration, base.duration),
                **plan_columns(res, "robot"), "robot_time": time.perf_counter() - t0, "robot_message": res.message}

@@ -79,8 +79,9 @@ def run_solver(out: str, quick: bool) -> str:
         if case["level"] == "robot":
             from .. import plan
 
-            plan(task, "optimal", robot="panda", max_rounds=0)  # build the NLP outside the timing
-            res, t_nlp, t_plan = timed_plans(task, repeats, robot="panda")
+            # CasADi's evaluation of the stage derivatives (compile=False), whatever the cache holds
+            plan(task, "optimal", robot="panda", max_rounds=0, compile=False)  # build the NLP outside the timing
+            res, t_nlp, t_plan = timed_plans(task, repeats, robot="panda", compile=False)
         else:
             get_ocp(case["N"], 2, case["solver"])  # build outside the timing
             opts = {"N": case["N"], "solver": case["solver"], "warm_start": case["start"], "refine": False}

@@ -442,10 +442,14 @@ def _solve_rounds(ocp, rob, task, q0, w0, h_ref, ramp_max, max_rounds, first_tri
 
 def plan_robot(task: Task, *, robot="panda", start_q=None, tray_offset: float = DEFAULT_TRAY_OFFSET, N: int = DEFAULT_ROBOT_N,
                interior: int = DEFAULT_INTERIOR, n_cruise: int = N_CRUISE, solver: str = "ipopt",
-               warm_start: str = "paper", tilt: bool = True, max_rounds: int = MAX_ROUNDS, compile: bool = False,
+               warm_start: str = "paper", tilt: bool = True, max_rounds: int = MAX_ROUNDS, compile: bool | None = None,
                time_limit: float | None = ROBOT_TIME_LIMIT):
     """Time-optimal joint plan of the Panda for ``task`` (see the module docstring).
-    ``compile``: the NLP's stage derivatives as compiled C (:mod:`toptray.robot.compiled`).
+    ``compile``: True: the NLP's stage derivatives as compiled C (:mod:`toptray.robot.compiled`;
+    compiled on the first plan of a shape, then loaded from the cache); None (default): the
+    compiled code if its libraries are in the cache, else CasADi's evaluation of the stage
+    functions (the same values bit for bit, so the same plan; ``info["derivatives"]`` says
+    which); False: CasADi's evaluation only.
     ``time_limit`` [s]: the wall-clock budget of the whole plan (step 6), None for none.
     Returns (JointTrajectory, info); ``info["start"]`` is the actual start point of R."""
     if robot != "panda":
@@ -463,7 +467,8 @@ def plan_robot(task: Task, *, robot="panda", start_q=None, tray_offset: float = 
     N, interior = options.integer("mesh size N", N, 2), options.integer("interior points", interior, 0)
     n_cruise, max_rounds = options.integer("cruise intervals", n_cruise, 1), options.integer("max rounds", max_rounds, 0)
     options.choice("warm start", warm_start, ("paper", "scurve", "cold"))
-    tilt, compile = options.flag("tilt", tilt), options.flag("compile", compile)
+    tilt = options.flag("tilt", tilt)
+    derivatives = "cached" if compile is None else ("compiled" if options.flag("compile", compile) else "stagewise")
     budget = Budget(options.time_limit(time_limit), math.inf)
     rob = load_panda(task.body, tray_offset)
     q0 = start_configuration(rob, start_q)
@@ -473,7 +478,7 @@ def plan_robot(task: Task, *, robot="panda", start_q=None, tray_offset: float = 
 
     t0 = time.monotonic()
     try:
-        ocp = get_robot_ocp(tray_offset, N, interior, n_cruise, solver, "compiled" if compile else "stagewise")
+        ocp = get_robot_ocp(tray_offset, N, interior, n_cruise, solver, derivatives)
     except CompileError as exc:
         raise InvalidInput(f"compiling the robot NLP's derivatives needs a working C compiler: {exc}") from exc
     # starts: the requested warm start, then, only if no try of the first solve converged, the

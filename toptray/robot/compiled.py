@@ -29,8 +29,12 @@ import casadi as ca
 
 #: compiler flags: -O1 is 3x faster than CasADi's VM on the stage Hessian; -O0 compiles in a
 #: fifth of the time but runs no faster than the VM; -O2 and above compile much longer (-O2 had
-#: not finished after 10 minutes)
-FLAGS = ("-O1", "-shared", "-fPIC")
+#: not finished after 10 minutes; clang -O2 took 6 minutes and ran no faster). No contraction of
+#: a multiplication and an addition into one fused operation (-ffp-contract=off): the compiled
+#: functions give CasADi's values bit for bit (one operation per statement, in the VM's order,
+#: with the same libm), so a plan is the same with and without them (measured on the paper's
+#: experiment: the same 98 iterations and T*, the Hessian and Jacobian equal at random points)
+FLAGS = ("-O1", "-ffp-contract=off", "-shared", "-fPIC")
 #: tried first where the CPU can be identified (:func:`cpu_identity`): code for this CPU's
 #: instruction set. Measured on the paper's experiment (Xeon with AVX-512, -O1): the stage
 #: Hessian 0.569 -> 0.489 ms per stage, the robot NLP 2.02 -> 1.90 s (medians of 4, interleaved),
@@ -84,6 +88,20 @@ def compiled(functions: list[ca.Function]) -> list[ca.Function]:
     function; one line on stderr says so). Raises :class:`CompileError`."""
     return cached_or_compiled([fn.name() for fn in functions], [fn.serialize().encode() for fn in functions],
                               lambda: functions)
+
+
+def cached(names: list[str], keys: list[bytes]) -> list[ca.Function] | None:
+    """The compiled functions ``names`` (each determined by its ``keys`` entry, as in
+    :func:`cached_or_compiled`) if all their libraries are in the cache and load, else None:
+    never compiles."""
+    cpu = cpu_identity()
+    libraries = [cache_dir() / library_name(name, key, cpu) for name, key in zip(names, keys)]
+    if not all(lib.exists() for lib in libraries):
+        return None
+    try:
+        return [ca.external(name, str(lib)) for name, lib in zip(names, libraries)]
+    except RuntimeError:  # a library that does not load (truncated, another CasADi): as if missing
+        return None
 
 
 def cached_or_compiled(names: list[str], keys: list[bytes], build) -> list[ca.Function]:

@@ -43,7 +43,10 @@ Jacobian block bidiagonal, and evaluating the stage functions directly costs 22 
 per call on the paper's experiment (N = 6, 22 stages) where CasADi's derivatives of the whole
 MX graph cost 55 ms and 24 ms. The values are the same to rounding (tested against CasADi's);
 ``derivatives="auto"`` uses CasADi's, ``derivatives="compiled"`` the two large stage functions
-compiled to machine code (:mod:`toptray.robot.compiled`, cached on disk).
+compiled to machine code (:mod:`toptray.robot.compiled`, cached on disk), ``derivatives="cached"``
+those libraries if they are in the cache (compiling nothing), else CasADi's evaluation of the
+stage functions; the compiled code gives the same values bit for bit, so the plan is the same
+either way (``derivatives`` of the built NLP says which it uses).
 """
 
 from __future__ import annotations
@@ -62,7 +65,7 @@ from ..ocp import ROBUST_OPTIONS, WARM_START_OPTIONS, converged, scaled_solve, s
 from ..physics import contact_state
 from ..stagewise import final_derivatives, stage_derivatives, stage_part_derivatives, stagewise_hessian, stagewise_jacobian
 from .casadi_dynamics import robot_functions
-from .compiled import cached_or_compiled
+from .compiled import cached, cached_or_compiled
 
 #: IPOPT's iteration cap of a tightening round's primal-dual warm start: the converged ones took
 #: 5-61 iterations on 80 random tasks (71 rounds) and at most 54 on 32 more, where one ran to the
@@ -166,7 +169,7 @@ class RobotOCP:
 
     def __init__(self, robot, N: int = 15, interior: int = 2, n_cruise: int = 4, solver: str = "ipopt", options: tuple = (),
                  derivatives: str = "stagewise"):
-        if derivatives not in ("stagewise", "compiled", "auto"):
+        if derivatives not in ("stagewise", "compiled", "cached", "auto"):
             raise ValueError(f"unknown derivatives {derivatives!r}")
         t0 = time.perf_counter()
         self.robot, self.N, self.interior, self.n_cruise, self.solver_name = robot, N, interior, n_cruise, solver
@@ -279,15 +282,20 @@ class RobotOCP:
                     # stops a solve between iterations at the plan's time limit (solve(time_left=...))
                     "iteration_callback": self._deadline}
             if derivatives != "auto":
-                if derivatives == "compiled":
+                names = ["stage_hess", "stage_jac"]
+                keys = [derivation_key(step, stage_path, REG_ROBOT)] * 2
+                found = cached(names, keys) if derivatives == "cached" else None
+                if found is not None:
+                    d = {**final_derivatives(final), **dict(zip(names, found))}
+                    self.derivatives = "compiled"
+                elif derivatives == "compiled":
                     # the stage functions are derived (0.3 s) only if their libraries are not cached
-                    names = ["stage_hess", "stage_jac"]
                     d = final_derivatives(final)
                     d.update(zip(names, cached_or_compiled(
-                        names, [derivation_key(step, stage_path, REG_ROBOT)] * 2,
-                        lambda: list(map(stage_part_derivatives(step, stage_path, REG_ROBOT).get, names)))))
+                        names, keys, lambda: list(map(stage_part_derivatives(step, stage_path, REG_ROBOT).get, names)))))
                 else:
                     d = stage_derivatives(step, stage_path, final, REG_ROBOT)
+                    self.derivatives = "stagewise"
                 opts["hess_lag"] = stagewise_hessian(d, K)
                 opts["jac_g"] = stagewise_jacobian(d, K, wv, P, G)
         elif solver == "fatrop":
