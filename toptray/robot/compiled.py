@@ -90,12 +90,17 @@ def compiled(functions: list[ca.Function]) -> list[ca.Function]:
                               lambda: functions)
 
 
+def _libraries(names: list[str], keys: list[bytes]) -> list[Path]:
+    """The cache files of the functions ``names`` determined by ``keys`` on this CPU."""
+    cpu = cpu_identity()
+    return [cache_dir() / library_name(name, key, cpu) for name, key in zip(names, keys)]
+
+
 def cached(names: list[str], keys: list[bytes]) -> list[ca.Function] | None:
     """The compiled functions ``names`` (each determined by its ``keys`` entry, as in
     :func:`cached_or_compiled`) if all their libraries are in the cache and load, else None:
     never compiles."""
-    cpu = cpu_identity()
-    libraries = [cache_dir() / library_name(name, key, cpu) for name, key in zip(names, keys)]
+    libraries = _libraries(names, keys)
     if not all(lib.exists() for lib in libraries):
         return None
     try:
@@ -113,9 +118,8 @@ def cached_or_compiled(names: list[str], keys: list[bytes], build) -> list[ca.Fu
     folder = cache_dir()
     folder.mkdir(parents=True, exist_ok=True)
     cc = os.environ.get("CC", "cc")
-    cpu = cpu_identity()
-    native = NATIVE_FLAGS if cpu is not None else ()
-    libraries = [folder / library_name(name, key, cpu) for name, key in zip(names, keys)]
+    native = NATIVE_FLAGS if cpu_identity() is not None else ()
+    libraries = _libraries(names, keys)
     if all(lib.exists() for lib in libraries):
         return [ca.external(name, str(lib)) for name, lib in zip(names, libraries)]
     functions = build()
