@@ -362,12 +362,13 @@ def test_stagewise_derivatives_equal_casadis_derivatives_of_the_whole_nlp():
 
 @pytest.mark.slow
 def test_compiled_derivatives_equal_the_stagewise_ones_and_load_from_the_cache(tmp_path, monkeypatch):
-    """derivatives="compiled": the stage Hessian and Jacobian compiled with the system's C
-    compiler give the values of CasADi's own evaluation of the same functions bit for bit (one
+    """derivatives="compiled": the stage Hessian and Jacobian and the constraints' stage functions
+    compiled with the system's C compiler give the values of CasADi's own evaluation of the same
+    functions bit for bit (one
     operation per statement in the same order, no fused multiply-add: compiled.FLAGS); a second
     build loads the cached libraries without calling the compiler (CC set to a missing
     program), and so does derivatives="cached", which before the compile used CasADi's."""
-    from toptray.robot.ocp import RobotOCP
+    from toptray.robot.ocp import COMPILED_FUNCTIONS, RobotOCP
     from toptray.robot.panda import load_panda
 
     monkeypatch.setenv("TOPTRAY_CACHE", str(tmp_path))
@@ -378,7 +379,7 @@ def test_compiled_derivatives_equal_the_stagewise_ones_and_load_from_the_cache(t
     before = RobotOCP(rob, **shape, derivatives="cached")
     assert before.derivatives == "stagewise" and not list(tmp_path.glob("*.so"))
     fresh = RobotOCP(rob, **shape, derivatives="compiled")
-    assert len(list(tmp_path.glob("*.so"))) == 2
+    assert len(list(tmp_path.glob("*.so"))) == len(COMPILED_FUNCTIONS)
     monkeypatch.setenv("CC", str(tmp_path / "no-such-compiler"))
     cached = RobotOCP(rob, **shape, derivatives="compiled")
     found = RobotOCP(rob, **shape, derivatives="cached")
@@ -387,11 +388,14 @@ def test_compiled_derivatives_equal_the_stagewise_ones_and_load_from_the_cache(t
     w, p = rng.normal(size=ref.nw), rng.uniform(0.1, 1.0, size=ref._nlp["p"].shape[0])
     lam_f, lam_g = 0.9, rng.normal(size=ref.ng)
     H0 = ref.solver.get_function("nlp_hess_l")(w, p, lam_f, lam_g).full()
-    J0 = ref.solver.get_function("nlp_jac_g")(w, p)[1].full()
+    g0, J0 = (v.full() for v in ref.solver.get_function("nlp_jac_g")(w, p))
+    G0 = ref.solver.get_function("nlp_g")(w, p).full()
     for o in (before, fresh, cached, found):
         H = o.solver.get_function("nlp_hess_l")(w, p, lam_f, lam_g).full()
-        J = o.solver.get_function("nlp_jac_g")(w, p)[1].full()
+        g, J = (v.full() for v in o.solver.get_function("nlp_jac_g")(w, p))
+        G = o.solver.get_function("nlp_g")(w, p).full()
         assert np.array_equal(H, H0) and np.array_equal(J, J0)
+        assert np.array_equal(g, g0) and np.array_equal(G, G0) and np.array_equal(G, g0)
 
 
 def test_a_library_in_the_cache_that_does_not_load_counts_as_missing(tmp_path, monkeypatch):
@@ -440,7 +444,7 @@ def test_cli_compile_flag_reaches_the_robot_nlp(monkeypatch, capsys):
     assert code == 0, err
     obj = json.loads(out)
     assert obj["check_passed"] and obj["info"]["derivatives"] == "compiled"
-    assert calls == [["stage_hess", "stage_jac"]]
+    assert calls == [list(robot_ocp.COMPILED_FUNCTIONS)]
 
 
 def test_cli_compile_without_a_compiler_exit_2(tmp_path, monkeypatch, capsys):

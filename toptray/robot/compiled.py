@@ -3,7 +3,8 @@
 The robot NLP's stage Hessian and stage Jacobian (:mod:`toptray.robot.ocp`) are large SX
 graphs (~430k and ~120k instructions for the Panda) that IPOPT evaluates for every stage at
 every iteration. Compiled with ``cc -O1`` they run 3x and 6x faster than CasADi's virtual
-machine (measured on the paper's experiment), but compiling takes 40-70 s (see NATIVE_FLAGS),
+machine (measured on the paper's experiment; with them the stage functions of the constraint
+values, :data:`toptray.robot.ocp.COMPILED_FUNCTIONS`), but compiling takes 40-70 s (see NATIVE_FLAGS),
 so the shared libraries are kept in a cache folder, named by a hash of what determines the
 functions (for the robot NLP the serialized stage functions they are derived from and the code
 deriving them, :func:`toptray.robot.ocp.derivation_key`: a plan that finds them cached builds

@@ -42,10 +42,11 @@ from one Hessian and one Jacobian per stage (:func:`stagewise_hessian`,
 Jacobian block bidiagonal, and evaluating the stage functions directly costs 22 ms and 7 ms
 per call on the paper's experiment (N = 6, 22 stages) where CasADi's derivatives of the whole
 MX graph cost 55 ms and 24 ms. The values are the same to rounding (tested against CasADi's);
-``derivatives="auto"`` uses CasADi's, ``derivatives="compiled"`` the two large stage functions
-compiled to machine code (:mod:`toptray.robot.compiled`, cached on disk), ``derivatives="cached"``
-those libraries if they are in the cache (compiling nothing), else CasADi's evaluation of the
-stage functions; the compiled code gives the same values bit for bit, so the plan is the same
+``derivatives="auto"`` uses CasADi's, ``derivatives="compiled"`` the stage functions (the two
+large derivative functions, and the gaps and path rows of the constraints,
+:data:`COMPILED_FUNCTIONS`) compiled to machine code (:mod:`toptray.robot.compiled`, cached on
+disk), ``derivatives="cached"`` those libraries if they are all in the cache (compiling
+nothing), else CasADi's evaluation of the stage functions; the compiled code gives the same values bit for bit, so the plan is the same
 either way (``derivatives`` of the built NLP says which it uses).
 """
 
@@ -148,6 +149,22 @@ def free_line_nodes(K: int) -> tuple[int, int]:
 REG_ROBOT = 1e-7
 
 
+#: the stage functions a plan with compiled derivatives evaluates as compiled code (in this order
+#: in the cache, all from one :func:`derivation_key`): the stage Hessian and Jacobian, and the
+#: gaps' and path rows' own values, ``step`` and ``stage_path`` under these names. IPOPT evaluates
+#: the constraints at every trial point and again with every Jacobian (the Jacobian function's
+#: first output); measured at a random point of the paper experiment's NLP, the constraints cost
+#: 0.28 ms compiled against 0.70-0.79 ms evaluated by CasADi, with the same values bit for bit
+COMPILED_FUNCTIONS = ("stage_hess", "stage_jac", "stage_step", "stage_rows")
+
+
+def renamed(fn: ca.Function, name: str) -> ca.Function:
+    """The SX function ``fn`` under another name: the same expression graph, so its compiled
+    code gives the same values (the C symbol is the name; "step" is also a libc function's)."""
+    args = fn.sx_in()
+    return ca.Function(name, args, fn.call(args), fn.name_in(), fn.name_out())
+
+
 def derivation_key(step, stage_path, reg: float) -> bytes:
     """What determines :func:`stage_part_derivatives`' functions: the serialized stage functions
     (6 ms; the derived Hessian's serialization takes 0.4 s), ``reg``, the code deriving them and
@@ -237,6 +254,11 @@ class RobotOCP:
         stage_path = ca.Function("stage_path", [xs, us, P], [ca.vertcat(*pts)])
         self.n_path = NPOINT + NRATES + NINNER * interior
 
+        # The compiled stage functions (derivatives "compiled", or "cached" if they are in the
+        # cache): None where CasADi evaluates them
+        lib = self._compiled_stage_functions(step, stage_path) if solver == "ipopt" else None
+        if derivatives == "cached":
+            self.derivatives = "stagewise" if lib is None else "compiled"
         # The NLP is an MX graph of calls to the per-stage SX functions, mapped over the stages:
         # their derivatives are generated once and evaluated for all stages in one call (an SX
         # expansion of the whole NLP takes ~50 s to build for the Panda). fatrop's structure
@@ -260,8 +282,9 @@ class RobotOCP:
             X = ca.horzcat(*[wv[xi[k]] for k in range(K + 1)])
             U = ca.horzcat(*[wv[ui[k]] for k in range(K)])
             Pm = ca.repmat(P, 1, K)
-            gaps = X[:, 1:] - step.map(K, "thread", 2)(X[:, :-1], U, Pm)
-            paths = stage_path.map(K, "thread", 2)(X[:, :-1], U, Pm)
+            step_fn, path_fn = (step, stage_path) if lib is None else (lib["stage_step"], lib["stage_rows"])
+            gaps = X[:, 1:] - step_fn.map(K, "thread", 2)(X[:, :-1], U, Pm)
+            paths = path_fn.map(K, "thread", 2)(X[:, :-1], U, Pm)
             G = ca.vec(ca.vertcat(gaps, paths))  # column-major: [gap_0; path_0; gap_1; ...]
             XK = X[:, K]
         G = ca.vertcat(G, final(XK, P))
@@ -280,22 +303,16 @@ class RobotOCP:
                     # converged to the tolerance or failed, never IPOPT's "acceptable" level
                     "ipopt.acceptable_iter": 0,
                     # stops a solve between iterations at the plan's time limit (solve(time_left=...))
-                    "iteration_callback": self._deadline}
+                    "iteration_callback": self._deadline,
+                    # no multipliers of the parameters (nothing uses them): CasADi would compute
+                    # them after each solve from the gradient of the whole graph's Lagrangian,
+                    # which the compiled stage functions do not provide
+                    "calc_lam_p": False, "no_nlp_grad": True}
             if derivatives != "auto":
-                names = ["stage_hess", "stage_jac"]
-                keys = [derivation_key(step, stage_path, REG_ROBOT)] * 2
-                found = cached(names, keys) if derivatives == "cached" else None
-                if found is not None:
-                    d = {**final_derivatives(final), **dict(zip(names, found))}
-                    self.derivatives = "compiled"
-                elif derivatives == "compiled":
-                    # the stage functions are derived (0.3 s) only if their libraries are not cached
-                    d = final_derivatives(final)
-                    d.update(zip(names, cached_or_compiled(
-                        names, keys, lambda: list(map(stage_part_derivatives(step, stage_path, REG_ROBOT).get, names)))))
+                if lib is not None:
+                    d = {**final_derivatives(final), "stage_hess": lib["stage_hess"], "stage_jac": lib["stage_jac"]}
                 else:
                     d = stage_derivatives(step, stage_path, final, REG_ROBOT)
-                    self.derivatives = "stagewise"
                 opts["hess_lag"] = stagewise_hessian(d, K)
                 opts["jac_g"] = stagewise_jacobian(d, K, wv, P, G)
         elif solver == "fatrop":
@@ -313,6 +330,25 @@ class RobotOCP:
         rows = NXS + self.n_path
         self._gap_rows = np.concatenate([k * rows + np.arange(NXS) for k in range(K)])
         self.build_time = time.perf_counter() - t0
+
+    def _compiled_stage_functions(self, step, stage_path) -> dict | None:
+        """The stage functions of :data:`COMPILED_FUNCTIONS` as compiled code, by name: compiled
+        into the cache first with derivatives "compiled", loaded only if all are cached with
+        "cached", else None. Their stage Hessian and Jacobian are derived (0.3 s) only if they
+        have to be compiled."""
+        if self.derivatives not in ("compiled", "cached"):
+            return None
+        names = list(COMPILED_FUNCTIONS)
+        keys = [derivation_key(step, stage_path, REG_ROBOT)] * len(names)
+        if self.derivatives == "cached":
+            found = cached(names, keys)
+            return None if found is None else dict(zip(names, found))
+
+        def build():
+            d = stage_part_derivatives(step, stage_path, REG_ROBOT)
+            return [d["stage_hess"], d["stage_jac"], renamed(step, "stage_step"), renamed(stage_path, "stage_rows")]
+
+        return dict(zip(names, cached_or_compiled(names, keys, build)))
 
     @property
     def warm_solver(self):
