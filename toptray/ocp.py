@@ -284,6 +284,11 @@ def _path(x, jerk, P):
 
 #: nlpsol's options for derivative functions and the names under which a built solver has them
 DERIVATIVES = {"hess_lag": "nlp_hess_l", "jac_g": "nlp_jac_g", "grad_f": "nlp_grad_f"}
+#: nlpsol's options for no multipliers of the parameters (lam_p; nothing uses them): CasADi
+#: otherwise derives the gradient of the whole NLP's Lagrangian in x and p when a solver is built
+#: (about half of the build: 0.30 -> 0.13 s for the tray-level NLP at N = 15) and evaluates it
+#: after each solve; the solve and its other outputs (x, f, g, lam_x, lam_g: IPOPT's) are the same
+NO_PARAMETER_MULTIPLIERS = {"calc_lam_p": False, "no_nlp_grad": True}
 
 
 def solver_variant(name: str, nlp: dict, opts: dict, extra: dict):
@@ -476,6 +481,7 @@ class TrayOCP:
                 # stops a solve at the plan's time limit (solve(time_left=...))
                 "iteration_callback": self._deadline,
                 "iteration_callback_step": DEADLINE_CHECK_STEP,
+                **NO_PARAMETER_MULTIPLIERS,
             }
         else:
             opts = {

@@ -62,7 +62,7 @@ import numpy as np
 
 from ..deadline import IterationDeadline
 from ..model import Cylinder
-from ..ocp import ROBUST_OPTIONS, WARM_START_OPTIONS, converged, scaled_solve, solver_variant
+from ..ocp import NO_PARAMETER_MULTIPLIERS, ROBUST_OPTIONS, WARM_START_OPTIONS, converged, scaled_solve, solver_variant
 from ..physics import contact_state
 from ..stagewise import final_derivatives, stage_derivatives, stage_part_derivatives, stagewise_hessian, stagewise_jacobian
 from .casadi_dynamics import robot_functions
@@ -304,10 +304,9 @@ class RobotOCP:
                     "ipopt.acceptable_iter": 0,
                     # stops a solve between iterations at the plan's time limit (solve(time_left=...))
                     "iteration_callback": self._deadline,
-                    # no multipliers of the parameters (nothing uses them): CasADi would compute
-                    # them after each solve from the gradient of the whole graph's Lagrangian,
-                    # which the compiled stage functions do not provide
-                    "calc_lam_p": False, "no_nlp_grad": True}
+                    # (also needed with the compiled stage functions, which give no derivatives
+                    # for CasADi to build that gradient from)
+                    **NO_PARAMETER_MULTIPLIERS}
             if derivatives != "auto":
                 if lib is not None:
                     d = {**final_derivatives(final), "stage_hess": lib["stage_hess"], "stage_jac": lib["stage_jac"]}
