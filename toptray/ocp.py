@@ -43,6 +43,8 @@ the same values as CasADi's Hessian of the whole NLP, which CasADi would derive 
 is built: building the NLP takes 0.25-0.28 s instead of 0.48 s at N = 15 (0.13-0.16 s instead
 of 0.23-0.24 s at N = 6), and ``toptray plan`` 0.64-0.67 s instead of 0.92-0.97 s in all; the
 iterates are the same (48 tray-level tasks: every round's iterations and T* to the last digit).
+Without the parameters' multipliers (:data:`NO_PARAMETER_MULTIPLIERS`) the build takes about
+0.13 s at N = 15.
 """
 
 from __future__ import annotations
