@@ -46,8 +46,9 @@ MX graph cost 55 ms and 24 ms. The values are the same to rounding (tested again
 large derivative functions, and the gaps and path rows of the constraints,
 :data:`COMPILED_FUNCTIONS`) compiled to machine code (:mod:`toptray.robot.compiled`, cached on
 disk), ``derivatives="cached"`` those libraries if they are all in the cache (compiling
-nothing), else CasADi's evaluation of the stage functions; the compiled code gives the same values bit for bit, so the plan is the same
-either way (``derivatives`` of the built NLP says which it uses).
+nothing), else CasADi's evaluation of the stage functions; the compiled code gives the same
+values bit for bit, so the plan is the same either way (``derivatives`` of the built NLP says
+which it uses).
 """
 
 from __future__ import annotations
@@ -304,8 +305,8 @@ class RobotOCP:
                     "ipopt.acceptable_iter": 0,
                     # stops a solve between iterations at the plan's time limit (solve(time_left=...))
                     "iteration_callback": self._deadline,
-                    # (also needed with the compiled stage functions, which give no derivatives
-                    # for CasADi to build that gradient from)
+                    # no multipliers of the parameters: CasADi could not derive them through the
+                    # compiled stage functions either, which have no derivatives of their own
                     **NO_PARAMETER_MULTIPLIERS}
             if derivatives != "auto":
                 if lib is not None:
