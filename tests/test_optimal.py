@@ -376,6 +376,26 @@ def _paper_plan_with_quasi_newton_options(monkeypatch, extra: dict):
     return plan(paper_task(), "optimal")
 
 
+def test_leaving_out_the_parameter_multipliers_leaves_the_plan_the_same(monkeypatch):
+    """toptray.ocp.NO_PARAMETER_MULTIPLIERS turns off CasADi's multipliers of the parameters
+    (which nothing uses) so that CasADi need not derive the Lagrangian's gradient: the
+    reference is the same NLP with CasADi's defaults for them (an NLP built with the two options
+    reset), on the paper's experiment: every round's iterations and the 1 kHz samples bit for
+    bit, since the options change no iterate."""
+    import toptray.ocp as ocp_mod
+    import toptray.planners.optimal as opt_mod
+
+    assert set(ocp_mod.NO_PARAMETER_MULTIPLIERS) == {"calc_lam_p", "no_nlp_grad"}
+    ours = plan(paper_task(), "optimal")
+    defaults = ocp_mod.TrayOCP(15, 2, "ipopt", (("calc_lam_p", True), ("no_nlp_grad", False)))
+    monkeypatch.setattr(opt_mod, "get_ocp", lambda *args, **kwargs: defaults)
+    ref = plan(paper_task(), "optimal")
+    assert [r["iterations"] for r in ours.info["rounds"]] == [r["iterations"] for r in ref.info["rounds"]]
+    a, b = ours.trajectory.sample_1khz(), ref.trajectory.sample_1khz()
+    for name in ("t", "position", "velocity", "acceleration", "quaternion", "alpha"):
+        assert np.array_equal(getattr(a, name), getattr(b, name)), name
+
+
 def test_a_quasi_newton_try_at_its_cap_is_finished_by_the_exact_hessian(monkeypatch):
     """A quasi-Newton try stopped at its iteration cap (made 10 here) is finished from its last
     iterate by the exact-Hessian warm start before any other try is made; the plan is optimal

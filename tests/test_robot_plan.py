@@ -364,8 +364,8 @@ def test_stagewise_derivatives_equal_casadis_derivatives_of_the_whole_nlp():
 def test_compiled_derivatives_equal_the_stagewise_ones_and_load_from_the_cache(tmp_path, monkeypatch):
     """derivatives="compiled": the stage Hessian and Jacobian and the constraints' stage functions
     compiled with the system's C compiler give the values of CasADi's own evaluation of the same
-    functions bit for bit (one
-    operation per statement in the same order, no fused multiply-add: compiled.FLAGS); a second
+    functions bit for bit (one operation per statement in the same order, no fused
+    multiply-add: compiled.FLAGS); a second
     build loads the cached libraries without calling the compiler (CC set to a missing
     program), and so does derivatives="cached", which before the compile used CasADi's."""
     from toptray.robot.ocp import COMPILED_FUNCTIONS, RobotOCP
