@@ -35,6 +35,10 @@ def test_paper_experiment_robot_plan_passes_both_checks_and_is_not_faster(tmp_pa
     from toptray.planners.robot_optimal import ROBOT_TIME_LIMIT
 
     assert info["time_limit"] == ROBOT_TIME_LIMIT and not info["time_limit_reached"]
+    from toptray.planners.robot_optimal import STRETCH_MAX
+
+    # a time stretch that replaced a tightening round is small and said (1.0 where none did)
+    assert 1.0 <= info["time_scale"] <= 1.0 + STRETCH_MAX
     # the robot's own limits hold on the 1 kHz samples (finite differences of q: 1 % / 5 %)
     for k in ("velocity", "acceleration", "torque"):
         assert m[f"max_joint_{k}_ratio_all"] <= 1.01
@@ -295,6 +299,49 @@ def test_a_bound_exceeded_again_is_tightened_harder_and_the_plan_passes():
     task = Task(np.array([-0.11587064, 0.54100495, -0.01270231]), Cylinder(0.01137995, 0.14100435))
     res = plan(task, "optimal", robot="panda")
     assert res.status.value == "optimal" and res.check.passed, res.message
+
+
+def test_a_stretched_joint_plan_is_the_same_path_run_slower():
+    """JointTrajectory.stretched(s) is q(t / s): at the time s t the same joint positions and, by
+    the chain rule, the derivatives of order k divided by s^k; numeric Pinocchio's frame
+    velocity and classical acceleration of the stretched samples are those of the original
+    divided by s and s^2 (the path's FK is unchanged). Tolerance: round-off of the cubic
+    chains (1e-12 of the values' scale)."""
+    from toptray.robot.panda import load_panda, ready_configuration
+    from toptray.robot.trajectory import JointTrajectory
+
+    rng = np.random.default_rng(3)
+    rob = load_panda(paper_task().body)
+    durations = rng.uniform(0.05, 0.2, 6)
+    traj = JointTrajectory(rob, ready_configuration(rob), durations, rng.uniform(-20, 20, (6, 7)))
+    s = 1.3
+    slow = traj.stretched(s)
+    assert slow.duration == pytest.approx(s * traj.duration, rel=1e-15)
+    t = np.linspace(0.0, traj.duration, 37)
+    for k in range(4):
+        scale = np.max(np.abs(traj.joint_state(t, k)))
+        np.testing.assert_allclose(slow.joint_state(s * t, k), traj.joint_state(t, k) / s**k, rtol=0, atol=1e-12 * scale)
+    a, b = traj.sample(t), slow.sample(s * t)
+    np.testing.assert_allclose(b.position, a.position, rtol=0, atol=1e-12)
+    for name, k in (("velocity", 1), ("omega", 1), ("acceleration", 2), ("alpha", 2)):
+        ref = getattr(a, name) / s**k
+        np.testing.assert_allclose(getattr(b, name), ref, rtol=0, atol=1e-12 * np.max(np.abs(ref)), err_msg=name)
+
+
+def test_a_stretch_replaces_a_round_only_where_it_lowers_every_excess():
+    """stretch_for: the smallest s with rho / s^k <= 1 for every exceeded limit of order k
+    (velocities 1, accelerations 2, jerks 3, torque rates 1); none where the contact, a torque
+    or a joint position is out (a stretch does not lower them) or s - 1 > STRETCH_MAX."""
+    from toptray.planners.robot_optimal import CARTESIAN_LIMITS, STRETCH_MAX, stretch_for
+
+    ok = {"contact": 0.99, **{k: 0.9 for k in CARTESIAN_LIMITS}, "torque": 0.6, "torque rate": 0.8,
+          "joint velocity": 0.95, "position": np.full(7, -0.1)}
+    assert stretch_for({**ok, "angular_acceleration": 1 + 1e-4}) == pytest.approx(np.sqrt(1 + 1e-4), rel=1e-15)
+    assert stretch_for({**ok, "jerk": 1 + 3e-4, "velocity": 1 + 1e-4}) == pytest.approx(1 + 1e-4, rel=1e-15)
+    assert stretch_for({**ok, "torque rate": 1 + 1e-4}) == pytest.approx(1 + 1e-4, rel=1e-15)
+    assert stretch_for({**ok, "joint velocity": 1 + 2 * STRETCH_MAX}) is None
+    for out in ({"contact": 1 + 1e-5}, {"torque": 1 + 1e-5}, {"position": np.r_[np.full(6, -0.1), 1e-6]}):
+        assert stretch_for({**ok, "angular_acceleration": 1 + 1e-5, **out}) is None
 
 
 def test_consistent_joint_guess_is_an_exact_chain_ending_at_rest():

@@ -23,6 +23,10 @@ Procedure:
    (by rho^(1.2 * 2^k) for a bound that k earlier rounds have tightened already,
    :data:`REPEAT_OVERSHOOT_FACTOR`) and the problem is re-solved with a primal-dual warm start. Every solve tries the solvers of :data:`toptray.robot.ocp.ROBOT_ATTEMPTS` in
    turn until one converges (the first solve of a start leaves :data:`LAST_RESORT` for step 5).
+   Where only limits that a slower pass over the same path lowers are exceeded (velocities,
+   accelerations, jerks, torque rates), the plan stretched in time by the smallest factor s that
+   brings them back (at most 1 + :data:`STRETCH_MAX`) is checked first and, if it passes, is the
+   result instead of another round (``info["time_scale"]`` = s, else 1).
 5. **Second start.** If no try of the first solve converged, steps 3-4 are repeated from the
    tray-level plan of the other analytic warm start (``scurve`` after ``paper`` and vice versa);
    the tries of :data:`LAST_RESORT` (the monotone barrier update) are made only after the
@@ -329,6 +333,62 @@ def _reference_for_robot(rob, task, q0, tray_traj, N, n_cruise, interior, solver
     return best
 
 
+#: the Cartesian limits of a task (:class:`~toptray.model.Limits` fields) and how often each is
+#: differentiated in time: the order k of its quantity
+CARTESIAN_LIMITS = {"velocity": 1, "acceleration": 2, "jerk": 3, "angular_velocity": 1, "angular_acceleration": 2,
+                    "angular_jerk": 3}
+#: the largest time stretch s - 1 (:meth:`~toptray.robot.trajectory.JointTrajectory.stretched`)
+#: that replaces a tightening round. A plan run s times slower over the same path divides every
+#: quantity of order k by s^k: the Cartesian and joint velocities (k = 1), accelerations (2) and
+#: jerks (3) exactly, and the torque rates (terms of orders 1 to 3) by about s or more; the contact
+#: conditions and the torques (with gravity) change either way, and the joint positions not at
+#: all. So where only those limits are exceeded, the smallest stretch that brings them back is
+#: tried first (the check judges it) if it makes the plan at most this much longer. On the paper's
+#: experiment the 1 kHz excess of the angular acceleration, 3.2e-5 after the first tightening
+#: round, was 7.9e-5 after the next round and gone after the one after it (5 iterations each);
+#: a stretch by 1.6e-5 instead ends the plan there
+STRETCH_MAX = 2e-4
+
+
+def round_excess(rob, task, traj) -> dict | None:
+    """The excess ratios (above 1: exceeded) of a robot plan on its exact 1 kHz samples, against
+    the user's task and the robot's limits: "contact", the :data:`CARTESIAN_LIMITS`, "torque",
+    "torque rate", "joint velocity", and "position": each joint's largest distance [rad] beyond
+    its position range (< 0 inside); None where the samples are not finite."""
+    smp = traj.sample_1khz()
+    report = check_samples(smp, task, position_tol=LINE_TOL)
+    if not report.metrics:
+        return None
+    rho_contact, rho = excess_ratios(report.metrics, task)
+    lim = rob.limits
+    # torque rates between the nodes: the NLP bounds them at the start of every interval
+    # only, and they jump at the nodes with the joint jerk (the inertia matrix times the
+    # jerk is a term of them), so the end of an interval is often the largest (a 15 mm x
+    # 0.3 m cylinder on (0.2, 0, -0.3) m: 1.07 of the limit, and its plan failed the check
+    # before this tightening)
+    return {"contact": rho_contact, **rho, "torque": float(np.max(np.abs(smp.tau) / lim.torque)),
+            "torque rate": float(np.max(np.abs(torque_rates(rob, smp)) / lim.torque_rate)),
+            "joint velocity": float(np.max(np.abs(smp.dq) / lim.velocity)),
+            "position": np.maximum(np.max(lim.position_min - smp.q, axis=0), np.max(smp.q - lim.position_max, axis=0))}
+
+
+def within(ex: dict) -> bool:
+    """Whether a plan's :func:`round_excess` meets the planner's own acceptance: every ratio at
+    most 1 + TIGHTEN_TARGET, every joint inside its position range."""
+    return not np.any(ex["position"] > 0.0) and all(v <= 1 + TIGHTEN_TARGET for k, v in ex.items() if k != "position")
+
+
+def stretch_for(ex: dict) -> float | None:
+    """The time stretch s that brings every exceeded limit of a plan's :func:`round_excess` back
+    to its bound, rho^(1/k) for the largest; None where a quantity that a stretch does not lower
+    is out (contact, torque, joint position) or s - 1 > :data:`STRETCH_MAX`."""
+    orders = {**CARTESIAN_LIMITS, "joint velocity": 1, "torque rate": 1}
+    if np.any(ex["position"] > 0.0) or ex["contact"] > 1 + TIGHTEN_TARGET or ex["torque"] > 1 + TIGHTEN_TARGET:
+        return None
+    s = max(ex[k] ** (1.0 / k_) for k, k_ in orders.items())
+    return s if s - 1.0 <= STRETCH_MAX else None
+
+
 #: the tries of ROBOT_ATTEMPTS made from a start only after the others have failed from every
 #: start (:func:`plan_robot`): on 10 wide or short objects (r = 8-15 mm, h = 0.15-0.3 m, 7 lines)
 #: the monotone barrier update converged from a start only where the filter try from it did as
@@ -364,6 +424,7 @@ def _solve_rounds(ocp, rob, task, q0, w0, h_ref, ramp_max, max_rounds, first_tri
     margin, limits, torque_scale, rate_scale, velocity_scale = task.margin, task.limits, 1.0, 1.0, 1.0
     pos_margin = np.zeros(NJ)
     rounds, lam, traj, sol, first_converged = [], None, None, None, False
+    time_scale = 1.0
     budget = budget or Budget(math.inf, math.inf)
     repeats = collections.Counter()  # rounds that have tightened each bound so far
 
@@ -404,27 +465,26 @@ def _solve_rounds(ocp, rob, task, q0, w0, h_ref, ramp_max, max_rounds, first_tri
         traj = JointTrajectory(rob, q0, np.maximum(X[:-1, -1], 0.0), U[:, :NJ])
         if not sol["success"] or rnd == max_rounds or budget.out_of_time:
             break
-        smp = traj.sample_1khz()
-        report = check_samples(smp, task, position_tol=LINE_TOL)
-        if not report.metrics:  # non-finite samples: nothing to tighten by; the final check says so
+        ex = round_excess(rob, task, traj)
+        if ex is None:  # non-finite samples: nothing to tighten by; the final check says so
             break
-        rho_contact, rho = excess_ratios(report.metrics, task)
-        rho_tau = float(np.max(np.abs(smp.tau) / rob.limits.torque))
-        # torque rates between the nodes: the NLP bounds them at the start of every interval
-        # only, and they jump at the nodes with the joint jerk (the inertia matrix times the
-        # jerk is a term of them), so the end of an interval is often the largest (a 15 mm x
-        # 0.3 m cylinder on (0.2, 0, -0.3) m: 1.07 of the limit, and its plan failed the check
-        # before this tightening)
-        rho_rate = float(np.max(np.abs(torque_rates(rob, smp)) / rob.limits.torque_rate))
-        rho_dq = float(np.max(np.abs(smp.dq) / rob.limits.velocity))
+        if within(ex):
+            break
+        s = stretch_for(ex)
+        if s is not None:
+            # only limits that a slower pass over the same path lowers are exceeded, and by
+            # little: the stretched plan instead of a tightening round, if it passes the check
+            ex_s = round_excess(rob, task, traj.stretched(s))
+            if ex_s is not None and within(ex_s):
+                traj, time_scale = traj.stretched(s), s
+                break
+        rho_contact, rho_tau, rho_rate, rho_dq, over = (ex[k] for k in ("contact", "torque", "torque rate",
+                                                                        "joint velocity", "position"))
+        rho = {k: ex[k] for k in CARTESIAN_LIMITS}
         # joint positions between the constraint points: shrink the range by twice the overshoot
-        over = np.maximum(np.max(rob.limits.position_min - smp.q, axis=0), np.max(smp.q - rob.limits.position_max, axis=0))
-        pos_out = bool(np.any(over > 0.0))
         pos_margin = pos_margin + 2.0 * np.maximum(over, 0.0)
         if rho_dq > 1 + TIGHTEN_TARGET:
             velocity_scale = tightened(velocity_scale, rho_dq, overshoot("joint velocity"))
-        if not pos_out and all(r <= 1 + TIGHTEN_TARGET for r in (rho_dq, rho_contact, rho_tau, rho_rate, *rho.values())):
-            break
         if rho_contact > 1 + TIGHTEN_TARGET:
             margin = tightened_margin(margin, rho_contact, overshoot("contact"))
         if rho_tau > 1 + TIGHTEN_TARGET:
@@ -435,7 +495,8 @@ def _solve_rounds(ocp, rob, task, q0, w0, h_ref, ramp_max, max_rounds, first_tri
         if changes:
             limits = replace(limits, **changes)
         w0, lam = sol["w"], sol["lam"]
-    return {"traj": traj, "sol": sol, "rounds": rounds, "first_converged": first_converged, "margin": margin,
+    return {"traj": traj, "sol": sol, "rounds": rounds, "first_converged": first_converged, "time_scale": time_scale,
+            "margin": margin,
             "torque_scale": torque_scale, "rate_scale": rate_scale, "velocity_scale": velocity_scale,
             "position_margin": pos_margin}
 
@@ -538,6 +599,7 @@ def plan_robot(task: Task, *, robot="panda", start_q=None, tray_offset: float = 
         "iterations": sum(r["iterations"] for r in rounds),
         "solve_time_nlp": sum(r["solve_time"] for r in rounds),
         "rounds": rounds,
+        "time_scale": out["time_scale"],
         "n_variables": ocp.nw,
         "n_constraints": ocp.ng,
         "mesh_intervals": ocp.K,

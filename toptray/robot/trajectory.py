@@ -62,6 +62,11 @@ class JointTrajectory:
     def duration(self) -> float:
         return self.joints[0].duration
 
+    def stretched(self, s: float) -> "JointTrajectory":
+        """The same path at the time t -> s t: q_s(t) = q(t / s), every interval s times as long
+        and the jerks divided by s^3 (so the velocities by s, the accelerations by s^2)."""
+        return JointTrajectory(self.robot, self.q0, self.durations * s, self.jerk / s**3)
+
     def joint_state(self, t, order: int) -> np.ndarray:
         t = np.atleast_1d(np.asarray(t, dtype=float))
         return np.column_stack([s.evaluate(t, order) for s in self.joints])
