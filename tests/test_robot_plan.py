@@ -415,7 +415,7 @@ def test_compiled_derivatives_equal_the_stagewise_ones_and_load_from_the_cache(t
     multiply-add: compiled.FLAGS); a second
     build loads the cached libraries without calling the compiler (CC set to a missing
     program), and so does derivatives="cached", which before the compile used CasADi's."""
-    from toptray.robot.ocp import COMPILED_FUNCTIONS, RobotOCP
+    from toptray.robot.ocp import RobotOCP, compiled_function_names
     from toptray.robot.panda import load_panda
 
     monkeypatch.setenv("TOPTRAY_CACHE", str(tmp_path))
@@ -426,7 +426,7 @@ def test_compiled_derivatives_equal_the_stagewise_ones_and_load_from_the_cache(t
     before = RobotOCP(rob, **shape, derivatives="cached")
     assert before.derivatives == "stagewise" and not list(tmp_path.glob("*.so"))
     fresh = RobotOCP(rob, **shape, derivatives="compiled")
-    assert len(list(tmp_path.glob("*.so"))) == len(COMPILED_FUNCTIONS)
+    assert len(list(tmp_path.glob("*.so"))) == len(compiled_function_names(0))
     monkeypatch.setenv("CC", str(tmp_path / "no-such-compiler"))
     cached = RobotOCP(rob, **shape, derivatives="compiled")
     found = RobotOCP(rob, **shape, derivatives="cached")

@@ -17,9 +17,9 @@ import casadi as ca
 import numpy as np
 
 
-def stage_derivatives(step, stage_path, final, reg: float) -> dict:
+def stage_derivatives(step, stage_path, final, reg: float, hessian_parts: dict | None = None) -> dict:
     """:func:`stage_part_derivatives` and :func:`final_derivatives` in one dict."""
-    return {**stage_part_derivatives(step, stage_path, reg), **final_derivatives(final)}
+    return {**stage_part_derivatives(step, stage_path, reg, hessian_parts), **final_derivatives(final)}
 
 
 def final_derivatives(final) -> dict:
@@ -33,7 +33,7 @@ def final_derivatives(final) -> dict:
     }
 
 
-def stage_part_derivatives(step, stage_path, reg: float) -> dict:
+def stage_part_derivatives(step, stage_path, reg: float, hessian_parts: dict | None = None) -> dict:
     r"""The per-stage pieces of the NLP's derivatives, as SX functions of one stage.
 
     Stage k's variables z_k = (x_k, u_k) are contiguous in the stage-wise vector w and enter only
@@ -53,41 +53,60 @@ def stage_part_derivatives(step, stage_path, reg: float) -> dict:
 
     Returns {"stage_hess": (x, u, P, lam_gap, lam_path, sigma) -> upper triangle,
     "stage_jac": (x, u, P) -> Jacobian in z}; the last state's pieces are
-    :func:`final_derivatives`."""
+    :func:`final_derivatives`.
+
+    ``hessian_parts`` {name: path rows}: the stage Hessian as a tuple of functions
+    ``stage_hess_<name>`` of the same inputs instead, the Hessian of the Lagrangian's terms of
+    those rows each (the gaps and the regularization in the first part), whose sum
+    :func:`stagewise_hessian` takes: the same matrix up to the rounding of the sum. Each part's
+    compiled code is then small enough to stay in the processor's cache while it is evaluated
+    for every stage (see :data:`toptray.robot.ocp.HESSIAN_PARTS`)."""
     nxs, nus = step.size1_in(0), step.size1_in(1)
     n_path, npar = stage_path.size1_out(0), step.size1_in(2)
     xs, us, P = ca.SX.sym("x", nxs), ca.SX.sym("u", nus), ca.SX.sym("P", npar)
     lam_gap, lam_path, sigma = ca.SX.sym("lg", nxs), ca.SX.sym("lp", n_path), ca.SX.sym("sigma")
     z = ca.vertcat(xs, us)
-    lag = (-ca.dot(lam_gap, step(xs, us, P)) + ca.dot(lam_path, stage_path(xs, us, P))
-           + sigma * reg * ca.sumsqr(us[:nus - 1]))
+    args = [xs, us, P, lam_gap, lam_path, sigma]
+    rows = stage_path(xs, us, P)
+    if hessian_parts is None:
+        lag = -ca.dot(lam_gap, step(xs, us, P)) + ca.dot(lam_path, rows) + sigma * reg * ca.sumsqr(us[:nus - 1])
+        hess = ca.Function("stage_hess", args, [ca.triu(ca.hessian(lag, z)[0])])
+    else:
+        own = -ca.dot(lam_gap, step(xs, us, P)) + sigma * reg * ca.sumsqr(us[:nus - 1])  # gaps and regularization
+        hess = []
+        for i, (name, part_rows) in enumerate(hessian_parts.items()):
+            idx = [int(r) for r in part_rows]
+            lag = ca.dot(lam_path[idx], rows[idx]) + (own if i == 0 else 0)
+            hess.append(ca.Function(f"stage_hess_{name}", args, [ca.triu(ca.hessian(lag, z)[0])]))
+        hess = tuple(hess)
     return {
-        "stage_hess": ca.Function("stage_hess", [xs, us, P, lam_gap, lam_path, sigma], [ca.triu(ca.hessian(lag, z)[0])]),
+        "stage_hess": hess,
         "stage_jac": ca.Function("stage_jac", [xs, us, P], [ca.vertcat(-ca.jacobian(step(xs, us, P), z),
-                                                                       ca.jacobian(stage_path(xs, us, P), z))]),
+                                                                       ca.jacobian(rows, z))]),
     }
 
 
 def _stage_sizes(d: dict) -> tuple[int, int, int, int, int]:
     """(state, input, parameter, path rows, final rows) sizes of :func:`stage_derivatives`."""
-    h = d["stage_hess"]
+    h = d["stage_hess"][0] if isinstance(d["stage_hess"], tuple) else d["stage_hess"]
     return h.size1_in(0), h.size1_in(1), h.size1_in(2), h.size1_in(4), d["final_hess"].size1_in(2)
 
 
 def stagewise_hessian(d: dict, K: int, threads: int = 2) -> ca.Function:
     """The Lagrangian's Hessian (upper triangle) of the K-stage NLP from the pieces ``d`` of
     :func:`stage_derivatives`: the stage Hessian evaluated for all stages at once (``map`` on
-    ``threads`` threads), the blocks on the diagonal. Inputs (w, p, lam_f, lam_g) as
-    ``nlpsol``'s ``hess_lag`` option. For the Panda (22 stages) this costs 0.4 of CasADi's
-    Hessian of the whole MX graph."""
+    ``threads`` threads; a tuple of parts, each for all stages in turn, summed), the blocks on
+    the diagonal. Inputs (w, p, lam_f, lam_g) as ``nlpsol``'s ``hess_lag`` option. For the
+    Panda (22 stages) this costs 0.4 of CasADi's Hessian of the whole MX graph."""
     nxs, nus, npar, n_path, n_end = _stage_sizes(d)
     stride, rows = nxs + nus, nxs + n_path
     w, Pm, lam_f = ca.MX.sym("w", K * stride + nxs), ca.MX.sym("p", npar), ca.MX.sym("lam_f")
     lam_g = ca.MX.sym("lam_g", K * rows + n_end)
     Z = ca.reshape(w[:K * stride], stride, K)
     LAM = ca.reshape(lam_g[:K * rows], rows, K)
-    blocks = d["stage_hess"].map(K, "thread", threads)(Z[:nxs, :], Z[nxs:, :], ca.repmat(Pm, 1, K), LAM[:nxs, :],
-                                                       LAM[nxs:, :], ca.repmat(lam_f, 1, K))
+    parts = d["stage_hess"] if isinstance(d["stage_hess"], tuple) else (d["stage_hess"],)
+    args = (Z[:nxs, :], Z[nxs:, :], ca.repmat(Pm, 1, K), LAM[:nxs, :], LAM[nxs:, :], ca.repmat(lam_f, 1, K))
+    blocks = sum((part.map(K, "thread", threads)(*args) for part in parts[1:]), parts[0].map(K, "thread", threads)(*args))
     H = ca.diagcat(*ca.horzsplit(blocks, stride), d["final_hess"](w[K * stride:], Pm, lam_g[K * rows:]))
     return ca.Function("nlp_hess_l", [w, Pm, lam_f, lam_g], [H], ["x", "p", "lam_f", "lam_g"], ["hess_gamma_x_x"])
 

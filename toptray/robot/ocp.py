@@ -37,14 +37,14 @@ and at the ends of the jerk ramps from and to rest, :func:`free_line_nodes`) and
 stage functions are mapped over the stages on two threads.
 
 Derivatives. IPOPT gets the Hessian of the Lagrangian and the constraint Jacobian assembled
-from one Hessian and one Jacobian per stage (:func:`stagewise_hessian`,
-:func:`stagewise_jacobian`): the Hessian is block diagonal in the stage-wise order and the
-Jacobian block bidiagonal, and evaluating the stage functions directly costs 22 ms and 7 ms
-per call on the paper's experiment (N = 6, 22 stages) where CasADi's derivatives of the whole
-MX graph cost 55 ms and 24 ms. The values are the same to rounding (tested against CasADi's);
-``derivatives="auto"`` uses CasADi's, ``derivatives="compiled"`` the stage functions (the two
-large derivative functions, and the gaps and path rows of the constraints,
-:data:`COMPILED_FUNCTIONS`) compiled to machine code (:mod:`toptray.robot.compiled`, cached on
+from one Hessian (in three parts, :func:`hessian_parts`) and one Jacobian per stage
+(:func:`stagewise_hessian`, :func:`stagewise_jacobian`): the Hessian is block diagonal in the
+stage-wise order and the Jacobian block bidiagonal, and evaluating the stage functions directly
+costs 22 ms and 7 ms per call on the paper's experiment (N = 6, 22 stages) where CasADi's
+derivatives of the whole MX graph cost 55 ms and 24 ms. The values are the same to rounding
+(tested against CasADi's); ``derivatives="auto"`` uses CasADi's, ``derivatives="compiled"``
+the stage functions (the large derivative functions, and the gaps and path rows of the
+constraints, :func:`compiled_function_names`) compiled to machine code (:mod:`toptray.robot.compiled`, cached on
 disk), ``derivatives="cached"`` those libraries if they are all in the cache (compiling
 nothing), else CasADi's evaluation of the stage functions; the compiled code gives the same
 values bit for bit, so the plan is the same either way (``derivatives`` of the built NLP says
@@ -150,13 +150,40 @@ def free_line_nodes(K: int) -> tuple[int, int]:
 REG_ROBOT = 1e-7
 
 
-#: the stage functions a plan with compiled derivatives evaluates as compiled code (in this order
-#: in the cache, all from one :func:`derivation_key`): the stage Hessian and Jacobian, and the
-#: gaps' and path rows' own values, ``step`` and ``stage_path`` under these names. IPOPT evaluates
-#: the constraints at every trial point and again with every Jacobian (the Jacobian function's
-#: first output); measured at a random point of the paper experiment's NLP, the constraints cost
-#: 0.28 ms compiled against 0.70-0.79 ms evaluated by CasADi, with the same values bit for bit
-COMPILED_FUNCTIONS = ("stage_hess", "stage_jac", "stage_step", "stage_rows")
+def compiled_function_names(interior: int) -> tuple:
+    """The stage functions a plan with compiled derivatives and ``interior`` points per interval
+    evaluates as compiled code (in this order in the cache, all from one
+    :func:`derivation_key`): the stage Hessian's parts (:func:`hessian_parts`) and the stage
+    Jacobian, and the gaps' and path rows' own values, ``step`` and ``stage_path`` under the
+    names ``stage_step`` and ``stage_rows``. IPOPT evaluates the constraints at every trial
+    point and again with every Jacobian (the Jacobian function's first output); measured at a
+    random point of the paper experiment's NLP, the constraints cost 0.28 ms compiled against
+    0.70-0.79 ms evaluated by CasADi, with the same values bit for bit."""
+    return tuple(f"stage_hess_{name}" for name in hessian_parts(interior)) + ("stage_jac", "stage_step", "stage_rows")
+
+
+def hessian_parts(interior: int) -> dict:
+    """The stage Hessian's parts ({name: path rows}, :func:`stage_part_derivatives`): the node's
+    rows but its Cartesian jerks (with the gaps: 152k instructions for the Panda), the node's two
+    Cartesian jerk rows (third derivatives of the kinematics, 157k) and the interior points
+    (151k). Whole (436k instructions), the stage Hessian's compiled code (4.3 MB) does not fit in
+    a core's 2 MB L2 cache, and it is read from memory once per stage; each part's (1.5 MB at
+    most), evaluated for all stages in turn, stays there. Measured on the paper's experiment
+    (22 stages, two threads): the Hessian 6.2 -> 3.8 ms per call (medians of 15, interleaved).
+    On the 20 reachable lines of bench_robot.py and the robot map, plan by plan interleaved: 19.7
+    -> 18.6 ms per iteration, NLP time -6 %, 2146 -> 2132 iterations, T* +0.012 % on average
+    (the sum rounds differently, and IPOPT's iterates part: the paper's experiment now takes 103
+    iterations instead of 88, other lines fewer). In CasADi's virtual machine the parts cost 8 %
+    more than the whole (22.5 against 20.9 ms), but the two ways of evaluating keep one
+    definition, so that they give the same plan."""
+    n_path = NPOINT + NRATES + NINNER * interior
+    parts = {"node": [*range(NPOINT), *range(NPOINT + 2, NPOINT + NRATES)], "jerk": list(range(NPOINT, NPOINT + 2)),
+             "inner": list(range(NPOINT + NRATES, n_path))}
+    return {k: v for k, v in parts.items() if v}
+
+
+#: :func:`compiled_function_names` of the planner's default mesh (two interior points)
+COMPILED_FUNCTIONS = compiled_function_names(2)
 
 
 def renamed(fn: ca.Function, name: str) -> ca.Function:
@@ -166,7 +193,7 @@ def renamed(fn: ca.Function, name: str) -> ca.Function:
     return ca.Function(name, args, fn.call(args), fn.name_in(), fn.name_out())
 
 
-def derivation_key(step, stage_path, reg: float) -> bytes:
+def derivation_key(step, stage_path, reg: float, parts: dict | None = None) -> bytes:
     """What determines :func:`stage_part_derivatives`' functions: the serialized stage functions
     (6 ms; the derived Hessian's serialization takes 0.4 s), ``reg``, the code deriving them and
     CasADi's version (with :func:`~toptray.robot.compiled.library_name`), the cache key of
@@ -175,7 +202,7 @@ def derivation_key(step, stage_path, reg: float) -> bytes:
         code = inspect.getsource(stage_part_derivatives).encode()
     except (OSError, TypeError):  # no source shipped: the compiled code object (with line numbers)
         code = marshal.dumps(stage_part_derivatives.__code__)
-    return (step.serialize() + stage_path.serialize() + repr(float(reg))).encode() + code
+    return (step.serialize() + stage_path.serialize() + repr(float(reg)) + repr(parts)).encode() + code
 
 
 def robot_blocks(N: int, n_cruise: int) -> list[str]:
@@ -310,9 +337,10 @@ class RobotOCP:
                     **NO_PARAMETER_MULTIPLIERS}
             if derivatives != "auto":
                 if lib is not None:
-                    d = {**final_derivatives(final), "stage_hess": lib["stage_hess"], "stage_jac": lib["stage_jac"]}
+                    d = {**final_derivatives(final), "stage_jac": lib["stage_jac"],
+                         "stage_hess": tuple(lib[f"stage_hess_{name}"] for name in hessian_parts(interior))}
                 else:
-                    d = stage_derivatives(step, stage_path, final, REG_ROBOT)
+                    d = stage_derivatives(step, stage_path, final, REG_ROBOT, hessian_parts(interior))
                 opts["hess_lag"] = stagewise_hessian(d, K)
                 opts["jac_g"] = stagewise_jacobian(d, K, wv, P, G)
         elif solver == "fatrop":
@@ -338,15 +366,16 @@ class RobotOCP:
         have to be compiled."""
         if self.derivatives not in ("compiled", "cached"):
             return None
-        names = list(COMPILED_FUNCTIONS)
-        keys = [derivation_key(step, stage_path, REG_ROBOT)] * len(names)
+        parts = hessian_parts(self.interior)
+        names = list(compiled_function_names(self.interior))
+        keys = [derivation_key(step, stage_path, REG_ROBOT, parts)] * len(names)
         if self.derivatives == "cached":
             found = cached(names, keys)
             return None if found is None else dict(zip(names, found))
 
         def build():
-            d = stage_part_derivatives(step, stage_path, REG_ROBOT)
-            return [d["stage_hess"], d["stage_jac"], renamed(step, "stage_step"), renamed(stage_path, "stage_rows")]
+            d = stage_part_derivatives(step, stage_path, REG_ROBOT, parts)
+            return [*d["stage_hess"], d["stage_jac"], renamed(step, "stage_step"), renamed(stage_path, "stage_rows")]
 
         return dict(zip(names, cached_or_compiled(names, keys, build)))
 
