@@ -86,6 +86,11 @@ def stage_part_derivatives(step, stage_path, reg: float, hessian_parts: dict | N
     }
 
 
+def mapped(fn: ca.Function, K: int, threads: int) -> ca.Function:
+    """``fn`` evaluated for K stages: on ``threads`` threads, or one after the other (1)."""
+    return fn.map(K, "serial") if threads == 1 else fn.map(K, "thread", threads)
+
+
 def _stage_sizes(d: dict) -> tuple[int, int, int, int, int]:
     """(state, input, parameter, path rows, final rows) sizes of :func:`stage_derivatives`."""
     h = d["stage_hess"][0] if isinstance(d["stage_hess"], tuple) else d["stage_hess"]
@@ -106,7 +111,7 @@ def stagewise_hessian(d: dict, K: int, threads: int = 2) -> ca.Function:
     LAM = ca.reshape(lam_g[:K * rows], rows, K)
     parts = d["stage_hess"] if isinstance(d["stage_hess"], tuple) else (d["stage_hess"],)
     args = (Z[:nxs, :], Z[nxs:, :], ca.repmat(Pm, 1, K), LAM[:nxs, :], LAM[nxs:, :], ca.repmat(lam_f, 1, K))
-    blocks = sum((part.map(K, "thread", threads)(*args) for part in parts[1:]), parts[0].map(K, "thread", threads)(*args))
+    blocks = sum((mapped(part, K, threads)(*args) for part in parts[1:]), mapped(parts[0], K, threads)(*args))
     H = ca.diagcat(*ca.horzsplit(blocks, stride), d["final_hess"](w[K * stride:], Pm, lam_g[K * rows:]))
     return ca.Function("nlp_hess_l", [w, Pm, lam_f, lam_g], [H], ["x", "p", "lam_f", "lam_g"], ["hess_gamma_x_x"])
 
@@ -119,7 +124,7 @@ def stagewise_jacobian(d: dict, K: int, w: ca.MX, P: ca.MX, g: ca.MX, threads: i
     nxs, nus, _, n_path, n_end = _stage_sizes(d)
     stride, rows = nxs + nus, nxs + n_path
     Z = ca.reshape(w[:K * stride], stride, K)
-    blocks = d["stage_jac"].map(K, "thread", threads)(Z[:nxs, :], Z[nxs:, :], ca.repmat(P, 1, K))
+    blocks = mapped(d["stage_jac"], K, threads)(Z[:nxs, :], Z[nxs:, :], ca.repmat(P, 1, K))
     J = ca.diagcat(*ca.horzsplit(blocks, stride))  # the stage blocks, (rows x stride) each
     J = ca.vertcat(ca.horzcat(J, ca.MX(K * rows, nxs)),
                    ca.horzcat(ca.MX(n_end, K * stride), d["final_jac"](w[K * stride:], P)))

@@ -34,7 +34,8 @@ Hessian, at the nodes only; between them the 1 kHz check judges and the planner 
 The line is held by equalities at the nodes (dropped at the first node, where q_0 is fixed,
 and at the ends of the jerk ramps from and to rest, :func:`free_line_nodes`) and within
 :data:`INNER_LINE_BAND` at the interior points. Stage-wise variable order; the
-stage functions are mapped over the stages on two threads.
+stage functions are mapped over the stages, on two threads in CasADi's evaluation and one
+stage after the other when compiled (:data:`COMPILED_THREADS`).
 
 Derivatives. IPOPT gets the Hessian of the Lagrangian and the constraint Jacobian assembled
 from one Hessian (in three parts, :func:`hessian_parts`) and one Jacobian per stage
@@ -65,7 +66,8 @@ from ..deadline import IterationDeadline
 from ..model import Cylinder
 from ..ocp import NO_PARAMETER_MULTIPLIERS, ROBUST_OPTIONS, WARM_START_OPTIONS, converged, scaled_solve, solver_variant
 from ..physics import contact_state
-from ..stagewise import final_derivatives, stage_derivatives, stage_part_derivatives, stagewise_hessian, stagewise_jacobian
+from ..stagewise import (final_derivatives, mapped, stage_derivatives, stage_part_derivatives, stagewise_hessian,
+                         stagewise_jacobian)
 from .casadi_dynamics import robot_functions
 from .compiled import cached, cached_or_compiled
 
@@ -184,6 +186,16 @@ def hessian_parts(interior: int) -> dict:
 
 #: :func:`compiled_function_names` of the planner's default mesh (two interior points)
 COMPILED_FUNCTIONS = compiled_function_names(2)
+#: threads of the compiled stage functions' evaluation over the stages (CasADi's evaluation: 2).
+#: One: on this 2-core machine a threaded map costs a thread start and a join per call, and the
+#: second core is not always there (the machine is shared); measured on the paper's NLP,
+#: medians of 15 x 20 calls, serial against two threads: the Hessian 3.5 against 2.8-4.4 ms, the
+#: Jacobian 1.0 against 1.1-1.4 ms, the constraints 0.10 against 0.28-0.33 ms while both cores
+#: were free, and 6.3-9.8 against 10.1-10.2 ms, 1.5-1.7 against 2.3-2.6 ms, 0.13-0.15 against
+#: 0.45-0.49 ms while the machine was busy; whole plans (3 interleaved runs of 3) 15.1 against
+#: 18.2 ms per iteration. (CasADi's virtual machine does gain from two threads: its stage
+#: Hessian costs 22.5 ms on two and 42 ms on one.)
+COMPILED_THREADS = 1
 
 
 def renamed(fn: ca.Function, name: str) -> ca.Function:
@@ -287,6 +299,7 @@ class RobotOCP:
         lib = self._compiled_stage_functions(step, stage_path) if solver == "ipopt" else None
         if derivatives == "cached":
             self.derivatives = "stagewise" if lib is None else "compiled"
+        threads = 2 if lib is None else COMPILED_THREADS
         # The NLP is an MX graph of calls to the per-stage SX functions, mapped over the stages:
         # their derivatives are generated once and evaluated for all stages in one call (an SX
         # expansion of the whole NLP takes ~50 s to build for the Panda). fatrop's structure
@@ -311,8 +324,8 @@ class RobotOCP:
             U = ca.horzcat(*[wv[ui[k]] for k in range(K)])
             Pm = ca.repmat(P, 1, K)
             step_fn, path_fn = (step, stage_path) if lib is None else (lib["stage_step"], lib["stage_rows"])
-            gaps = X[:, 1:] - step_fn.map(K, "thread", 2)(X[:, :-1], U, Pm)
-            paths = path_fn.map(K, "thread", 2)(X[:, :-1], U, Pm)
+            gaps = X[:, 1:] - mapped(step_fn, K, threads)(X[:, :-1], U, Pm)
+            paths = mapped(path_fn, K, threads)(X[:, :-1], U, Pm)
             G = ca.vec(ca.vertcat(gaps, paths))  # column-major: [gap_0; path_0; gap_1; ...]
             XK = X[:, K]
         G = ca.vertcat(G, final(XK, P))
@@ -341,8 +354,8 @@ class RobotOCP:
                          "stage_hess": tuple(lib[f"stage_hess_{name}"] for name in hessian_parts(interior))}
                 else:
                     d = stage_derivatives(step, stage_path, final, REG_ROBOT, hessian_parts(interior))
-                opts["hess_lag"] = stagewise_hessian(d, K)
-                opts["jac_g"] = stagewise_jacobian(d, K, wv, P, G)
+                opts["hess_lag"] = stagewise_hessian(d, K, threads)
+                opts["jac_g"] = stagewise_jacobian(d, K, wv, P, G, threads)
         elif solver == "fatrop":
             opts = {"structure_detection": "auto", "equality": [bool(e) for e in eq], "print_time": False,
                     "fatrop.print_level": 0, "fatrop.tol": 1e-8, "fatrop.max_iter": 1000}
