@@ -539,7 +539,7 @@ def test_a_failed_robot_solve_is_followed_by_the_next_solver_in_order(monkeypatc
 def test_a_tightening_round_stopped_at_the_warm_start_cap_is_finished_by_the_next_try(monkeypatch):
     """The primal-dual warm start of a tightening round stops at its own cap
     (ROBOT_WARM_MAX_ITER, here 3 instead of 150: the paper's experiment's first tightening round
-    takes about 11): the round is re-solved by the first try of ROBOT_ATTEMPTS from the same
+    takes 11-21, depending on rounding): the round is re-solved by the first try of ROBOT_ATTEMPTS from the same
     point, which converges, and the plan passes both checks."""
     import toptray.planners.robot_optimal as rp
     import toptray.robot.ocp as robot_ocp

@@ -171,7 +171,8 @@ def hessian_parts(interior: int) -> dict:
     (151k). Whole (436k instructions), the stage Hessian's compiled code (4.3 MB) does not fit in
     a core's 2 MB L2 cache, and it is read from memory once per stage; each part's (1.5 MB at
     most), evaluated for all stages in turn, stays there. Measured on the paper's experiment
-    (22 stages, two threads): the Hessian 6.2 -> 3.8 ms per call (medians of 15, interleaved).
+    (22 stages, two threads): the Hessian 6.2 -> 3.8 ms per call (medians of 15, interleaved;
+    one stage after the other, :data:`COMPILED_THREADS`, 10.6 -> 4.3 ms).
     On the 20 reachable lines of bench_robot.py and the robot map, plan by plan interleaved: 19.7
     -> 18.6 ms per iteration, NLP time -6 %, 2146 -> 2132 iterations, T* +0.012 % on average
     (the sum rounds differently, and IPOPT's iterates part: the paper's experiment now takes 103
