@@ -60,7 +60,7 @@ def stage_part_derivatives(step, stage_path, reg: float, hessian_parts: dict | N
     those rows each (the gaps and the regularization in the first part), whose sum
     :func:`stagewise_hessian` takes: the same matrix up to the rounding of the sum. Each part's
     compiled code is then small enough to stay in the processor's cache while it is evaluated
-    for every stage (see :data:`toptray.robot.ocp.HESSIAN_PARTS`)."""
+    for every stage (see :func:`toptray.robot.ocp.hessian_parts`)."""
     nxs, nus = step.size1_in(0), step.size1_in(1)
     n_path, npar = stage_path.size1_out(0), step.size1_in(2)
     xs, us, P = ca.SX.sym("x", nxs), ca.SX.sym("u", nus), ca.SX.sym("P", npar)

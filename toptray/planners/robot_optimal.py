@@ -474,9 +474,10 @@ def _solve_rounds(ocp, rob, task, q0, w0, h_ref, ramp_max, max_rounds, first_tri
         if s is not None:
             # only limits that a slower pass over the same path lowers are exceeded, and by
             # little: the stretched plan instead of a tightening round, if it passes the check
-            ex_s = round_excess(rob, task, traj.stretched(s))
-            if ex_s is not None and within(ex_s):
-                traj, time_scale = traj.stretched(s), s
+            stretched = traj.stretched(s)
+            ex_s = round_excess(rob, task, stretched)
+            if ex_s is not None and within(ex_s):  # (its 1 kHz samples, computed once, are the result's)
+                traj, time_scale = stretched, s
                 break
         rho_contact, rho_tau, rho_rate, rho_dq, over = (ex[k] for k in ("contact", "torque", "torque rate",
                                                                         "joint velocity", "position"))
