@@ -328,6 +328,27 @@ def test_a_stretched_joint_plan_is_the_same_path_run_slower():
         np.testing.assert_allclose(getattr(b, name), ref, rtol=0, atol=1e-12 * np.max(np.abs(ref)), err_msg=name)
 
 
+@pytest.mark.slow
+def test_a_plan_ended_by_a_time_stretch_returns_the_stretched_plan_and_passes(monkeypatch):
+    """On (0.3, 0, -0.2) m (r = 8 mm) the first tightening round leaves only a joint velocity
+    over its limit (by 1.3e-4, measured): the planner stretches that solution in time instead of
+    solving another round. The plan returned is that stretched trajectory (a spy on
+    JointTrajectory.stretched), ``info["time_scale"]`` its factor, within STRETCH_MAX, and it
+    passes the independent check. (Should a change of the NLP's rounding end this plan without
+    a stretch, the first assertion says so: pick a line whose rounds end with one.)"""
+    from toptray.planners.robot_optimal import STRETCH_MAX
+    from toptray.robot.trajectory import JointTrajectory
+
+    made = []
+    real = JointTrajectory.stretched
+    monkeypatch.setattr(JointTrajectory, "stretched", lambda self, s: made.append((s, real(self, s))) or made[-1][1])
+    res = plan(Task(np.array([0.3, 0.0, -0.2]), Cylinder(0.008, 0.2)), "optimal", robot="panda")
+    assert made, "no round of this plan ended with a stretch"
+    s, stretched = made[-1]
+    assert res.trajectory is stretched and res.info["time_scale"] == s and 1.0 < s <= 1.0 + STRETCH_MAX
+    assert res.status.value == "optimal" and res.check.passed, res.message
+
+
 def test_a_stretch_replaces_a_round_only_where_it_lowers_every_excess():
     """stretch_for: the smallest s with rho / s^k <= 1 for every exceeded limit of order k
     (velocities 1, accelerations 2, jerks 3, torque rates 1); none where the contact, a torque
