@@ -297,6 +297,7 @@ class RobotOCP:
 
         # The compiled stage functions (derivatives "compiled", or "cached" if they are in the
         # cache): None where CasADi evaluates them
+        self.hessian_parts = parts = hessian_parts(interior)
         lib = self._compiled_stage_functions(step, stage_path) if solver == "ipopt" else None
         if derivatives == "cached":
             self.derivatives = "stagewise" if lib is None else "compiled"
@@ -352,9 +353,9 @@ class RobotOCP:
             if derivatives != "auto":
                 if lib is not None:
                     d = {**final_derivatives(final), "stage_jac": lib["stage_jac"],
-                         "stage_hess": tuple(lib[f"stage_hess_{name}"] for name in hessian_parts(interior))}
+                         "stage_hess": tuple(lib[f"stage_hess_{name}"] for name in parts)}
                 else:
-                    d = stage_derivatives(step, stage_path, final, REG_ROBOT, hessian_parts(interior))
+                    d = stage_derivatives(step, stage_path, final, REG_ROBOT, parts)
                 opts["hess_lag"] = stagewise_hessian(d, K, threads)
                 opts["jac_g"] = stagewise_jacobian(d, K, wv, P, G, threads)
         elif solver == "fatrop":
@@ -380,7 +381,7 @@ class RobotOCP:
         have to be compiled."""
         if self.derivatives not in ("compiled", "cached"):
             return None
-        parts = hessian_parts(self.interior)
+        parts = self.hessian_parts
         names = list(compiled_function_names(self.interior))
         keys = [derivation_key(step, stage_path, REG_ROBOT, parts)] * len(names)
         if self.derivatives == "cached":
