@@ -91,3 +91,18 @@ def test_iteration_deadline_stops_ipopt_between_iterations_and_keeps_the_iterate
     assert st["return_status"] == TIME_UP_STATUS == "User_Requested_Stop" and not st["success"]
     assert st["iter_count"] == 0
     assert np.array_equal(np.array(sol["x"]).ravel(), x0)
+
+
+def test_a_cancelled_forked_call_is_killed_and_reaped():
+    from toptray.deadline import ForkedCall
+
+    t0 = time.monotonic()
+    call = ForkedCall(lambda: time.sleep(30))
+    pid = call._pid
+    call.cancel()
+    assert time.monotonic() - t0 < 10  # killed, not waited for
+    with pytest.raises(ChildProcessError):  # reaped: no zombie left
+        os.waitpid(pid, 0)
+    with pytest.raises(RuntimeError, match="cancelled"):
+        call.result()
+    call.cancel()  # (a second cancel is a no-op)

@@ -276,6 +276,28 @@ def test_exact_torque_rates_equal_differences_of_numeric_rnea():
     np.testing.assert_allclose(exact, fd, rtol=1e-6, atol=1e-6 * np.max(np.abs(fd)))
 
 
+def test_sampled_torque_rates_equal_the_exact_ones():
+    """The samples' torque rates (dtau: central differences of numeric rnea over +-1e-6 s of the
+    exact joint polynomials, which the planner's rounds check) against torque_rates (RNEA
+    derivatives) on a random constant-jerk joint plan, at 1 kHz samples at least 1e-5 s from a
+    node (across a node the difference mixes the jerks of both sides). Rounding of the
+    difference is about 1e-16 |tau| / 1e-6 s ~ 1e-8 N m/s and truncation 1e-12 s^2 |d3 tau/dt3|,
+    so 1e-6 N m/s (1e-9 of the Panda's 1000 N m/s limits) is a tolerance with a margin of 100."""
+    from toptray.robot.panda import load_panda, ready_configuration
+    from toptray.robot.trajectory import JointTrajectory, sample_times, torque_rates
+
+    rob = load_panda(paper_task().body)
+    rng = np.random.default_rng(5)
+    durations = rng.uniform(0.05, 0.15, 8)
+    traj = JointTrajectory(rob, ready_configuration(rob), durations, rng.uniform(-1.0, 1.0, (8, 7)) * rob.limits.jerk * 1e-3)
+    t = sample_times(traj.duration)
+    t = t[np.min(np.abs(t[:, None] - np.cumsum(durations)[None, :]), axis=1) > 1e-5]
+    smp = traj.sample(t)
+    exact = torque_rates(rob, smp)
+    assert np.max(np.abs(exact)) > 1.0  # (rates of a real size: joint velocities up to 41 % of their limits)
+    np.testing.assert_allclose(smp.dtau, exact, rtol=0, atol=1e-6)
+
+
 @pytest.mark.slow
 def test_torque_rates_between_the_nodes_are_tightened():
     """The NLP bounds the torque rates at the start of every interval, and they jump at the

@@ -29,53 +29,86 @@ class DeadlineExceeded(RuntimeError):
     """The call did not return within its deadline (the child was killed)."""
 
 
-def call_with_deadline(fn, seconds: float):
-    """``fn()`` with at most ``seconds`` of wall time; its result must be picklable.
+class ForkedCall:
+    """``fn()`` running in a forked child from construction on; :meth:`result` waits for its
+    (pickled) return value, :meth:`cancel` kills it. The child inherits the process as it was
+    at the fork (built solvers included, copy-on-write), so it computes what the caller would
+    compute in its place. Needs ``os.fork`` (:data:`FORK_AVAILABLE`)."""
 
-    Raises :class:`DeadlineExceeded` on time-out, ``RuntimeError`` if the child died or
-    raised (with the child's exception text)."""
-    if not hasattr(os, "fork"):  # pragma: no cover - non-POSIX
-        return fn()
-    r, w = os.pipe()
-    pid = os.fork()
-    if pid == 0:  # child: never return into the caller's stack
-        code = 0
-        try:
-            os.close(r)
+    def __init__(self, fn):
+        r, w = os.pipe()
+        pid = os.fork()
+        if pid == 0:  # child: never return into the caller's stack
+            code = 0
             try:
-                payload = pickle.dumps(("ok", fn()), protocol=pickle.HIGHEST_PROTOCOL)
-            except BaseException as exc:  # noqa: BLE001 - reported to the parent
-                payload = pickle.dumps(("error", f"{type(exc).__name__}: {exc}"))
-            with os.fdopen(w, "wb") as f:
-                f.write(payload)
-        except BaseException:  # noqa: BLE001
-            code = 1
-        finally:
-            os._exit(code)
-    os.close(w)
-    deadline = time.monotonic() + seconds
-    chunks = []
-    try:
-        with os.fdopen(r, "rb", buffering=0) as f:
+                os.close(r)
+                try:
+                    payload = pickle.dumps(("ok", fn()), protocol=pickle.HIGHEST_PROTOCOL)
+                except BaseException as exc:  # noqa: BLE001 - reported to the parent
+                    payload = pickle.dumps(("error", f"{type(exc).__name__}: {exc}"))
+                with os.fdopen(w, "wb") as f:
+                    f.write(payload)
+            except BaseException:  # noqa: BLE001
+                code = 1
+            finally:
+                os._exit(code)
+        os.close(w)
+        self._pid, self._pipe = pid, os.fdopen(r, "rb", buffering=0)
+
+    def result(self, seconds: float = float("inf")):
+        """The child's return value, waiting at most ``seconds``. Raises :class:`DeadlineExceeded`
+        on time-out (the child is killed), ``RuntimeError`` if the child died or raised (with the
+        child's exception text)."""
+        if self._pid is None:
+            raise RuntimeError("the forked call was cancelled or its result taken")
+        deadline = time.monotonic() + seconds
+        chunks = []
+        try:
             while True:
                 left = deadline - time.monotonic()
                 if left <= 0:
-                    os.kill(pid, signal.SIGKILL)
+                    os.kill(self._pid, signal.SIGKILL)
                     raise DeadlineExceeded(f"no result within {seconds:g} s")
-                ready, _, _ = select.select([f], [], [], left)
+                ready, _, _ = select.select([self._pipe], [], [], min(left, 1e6))
                 if ready:
-                    data = f.read(1 << 20)
+                    data = self._pipe.read(1 << 20)
                     if not data:
                         break
                     chunks.append(data)
-    finally:
-        os.waitpid(pid, 0)
-    if not chunks:
-        raise RuntimeError("the solver process died without a result")
-    kind, value = pickle.loads(b"".join(chunks))
-    if kind == "error":
-        raise RuntimeError(value)
-    return value
+        finally:
+            self._reap()
+        if not chunks:
+            raise RuntimeError("the forked process died without a result")
+        kind, value = pickle.loads(b"".join(chunks))
+        if kind == "error":
+            raise RuntimeError(value)
+        return value
+
+    def cancel(self) -> None:
+        """Kill the child (if it still runs) and forget it; a no-op once its result was taken."""
+        if self._pid is not None:
+            with contextlib.suppress(ProcessLookupError):
+                os.kill(self._pid, signal.SIGKILL)
+            self._reap()
+
+    def _reap(self) -> None:
+        self._pipe.close()
+        os.waitpid(self._pid, 0)
+        self._pid = None
+
+
+FORK_AVAILABLE = hasattr(os, "fork")
+
+
+def call_with_deadline(fn, seconds: float):
+    """``fn()`` with at most ``seconds`` of wall time, in a forked child (:class:`ForkedCall`);
+    its result must be picklable. In-process without a deadline where ``os.fork`` is unavailable.
+
+    Raises :class:`DeadlineExceeded` on time-out, ``RuntimeError`` if the child died or
+    raised (with the child's exception text)."""
+    if not FORK_AVAILABLE:  # pragma: no cover - non-POSIX
+        return fn()
+    return ForkedCall(fn).result(seconds)
 
 
 #: IPOPT's status of a solve stopped by :class:`IterationDeadline`

@@ -55,6 +55,7 @@ round, the NLP's per-constraint residuals at the nodes, the tightened margin and
 
 from __future__ import annotations
 
+import os
 import time
 from dataclasses import asdict, replace
 
@@ -62,6 +63,7 @@ import numpy as np
 
 from .. import options
 from ..check import check_samples, excess_ratios
+from ..deadline import FORK_AVAILABLE, ForkedCall
 from ..errors import Infeasible, SolverFailed
 from ..model import Task
 from ..ocp import ACCEPTABLE_STATUS, ATTEMPTS, NX, MotionScales, get_ocp
@@ -384,6 +386,48 @@ def _solve_from(task, ocp, start_name, ref_traj, ref_info, tilt, roll, max_round
     return traj, sol, rounds, margin, limits, (h_ref, scale, ramp_max)
 
 
+def usable_cores() -> int:
+    """The CPU cores this process may run on."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # pragma: no cover - not Linux
+        return os.cpu_count() or 1
+
+
+class SpeculativeStart:
+    """A start's :func:`_solve_from`, solved in a forked child (:class:`~toptray.deadline.ForkedCall`)
+    while the caller solves the starts before it. The child begins with the caller's
+    :class:`Budget` as it was at the fork, the caller's turn comes with less of it left (what the
+    earlier starts spent); every decision of the solve (a further try, a tightening round) checks
+    only whether iterations are left, so the child's result is the caller's own exactly if the
+    caller still has more iterations left than the child spent (:meth:`take`)."""
+
+    def __init__(self, fn):
+        self._call = ForkedCall(fn)
+
+    def take(self, budget: Budget):
+        """The child's result, its iterations spent from ``budget``; None (to be solved in-process)
+        if the child failed or the caller's budget would have changed its course."""
+        try:
+            solved = self._call.result()
+        except RuntimeError:
+            return None
+        spent = sum(r["iterations"] for r in solved[2])
+        if budget.iterations_left - spent <= 0:
+            return None
+        budget.spend(spent)
+        return solved
+
+    def cancel(self) -> None:
+        self._call.cancel()
+
+
+def speculative_start(fn) -> SpeculativeStart | None:
+    """``fn`` (a start's solve) as a :class:`SpeculativeStart` where a second core can run it
+    (``os.fork`` available, two usable cores), else None (solved in turn)."""
+    return SpeculativeStart(fn) if FORK_AVAILABLE and usable_cores() >= 2 else None
+
+
 def plan_optimal(
     task: Task,
     *,
@@ -399,6 +443,7 @@ def plan_optimal(
     refine: bool = True,
     steep_cold_start: bool = True,
     level_start: bool = True,
+    speculate: bool = False,
 ):
     """The time-optimal plan on the mesh of N intervals per phase (see the module docstring).
 
@@ -412,7 +457,10 @@ def plan_optimal(
     :mod:`toptray.planners.robot_optimal`). ``level_start``: should the tilted starts' optimum be
     slower than the analytic plans, also solve the level-tray start (and its tilted polish), so
     that the result is never slower than the S-curve (off for the robot's warm-start re-plans,
-    which are guesses only)."""
+    which are guesses only). ``speculate``: solve the tilted S-curve start, should there be one
+    after the paper start, in a forked child at the same time as the paper start
+    (:func:`speculative_start`); the same plan, sooner where it is needed (the robot's
+    warm-start re-plans)."""
     options.choice("solver", solver, ("ipopt", "fatrop"))
     options.choice("warm start", warm_start, ("paper", "scurve", "cold"))
     N, interior = options.integer("mesh size N", N, 2), options.integer("interior points", interior, 0)
@@ -421,10 +469,10 @@ def plan_optimal(
     time_limit = options.time_limit(time_limit)
     tilt, roll, refine = (options.flag(n, v) for n, v in (("tilt", tilt), ("roll", roll), ("refine", refine)))
     steep_cold_start = options.flag("steep cold start", steep_cold_start)
-    level_start = options.flag("level start", level_start)
+    level_start, speculate = options.flag("level start", level_start), options.flag("speculate", speculate)
     t0 = time.monotonic()
     traj, info, slower = _plan_on_mesh(task, N, interior, solver, warm_start, tilt, roll, max_rounds, time_limit,
-                                       iteration_budget, steep_cold_start, level_start)
+                                       iteration_budget, steep_cold_start, level_start, speculate)
     for r in info["rounds"]:
         r["N"] = N
     time_left, iterations_left = time_limit - (time.monotonic() - t0), iteration_budget - info["iterations"]
@@ -432,7 +480,8 @@ def plan_optimal(
         return traj, info
     try:
         fine_traj, fine, fine_slower = _plan_on_mesh(task, 2 * N, interior, solver, warm_start, tilt, roll, max_rounds,
-                                                     time_left, iterations_left, steep_cold_start, level_start)
+                                                     time_left, iterations_left, steep_cold_start, level_start,
+                                                     speculate)
     except Infeasible:
         fine_traj, fine, fine_slower = None, None, True
     if fine is not None:
@@ -460,7 +509,7 @@ def plan_optimal(
 
 def _plan_on_mesh(task: Task, N: int, interior: int, solver: str, warm_start: str, tilt: bool, roll: bool,
                   max_rounds: int, time_limit: float, iteration_budget: int, steep_cold_start: bool = True,
-                  level_start: bool = True):
+                  level_start: bool = True, speculate: bool = False):
     """:func:`plan_optimal` on one mesh (its options checked there): (trajectory, info, slower
     than the analytic bar)."""
     budget = Budget(time_limit, iteration_budget)
@@ -485,70 +534,79 @@ def _plan_on_mesh(task: Task, N: int, interior: int, solver: str, warm_start: st
             starts.append(("scurve", False))
     all_rounds, best, timed_out = [], None, False
     last_usable = None  # the last start's iterate that was finite (shown when no start converges)
-    for start_name, start_tilt in starts:
-        # the level-tray start (cheap, and its optimum is the exact S-curve) is exempt from the
-        # iteration budget, not from the time limit
-        level = warm_start != "cold" and tilt and not start_tilt
-        if all_rounds and (budget.out_of_time or (budget.spent and not level)):
-            timed_out = True
-            break
-        # converged within the tolerance above the bar: only the level-tray start from the exact
-        # S-curve (EXACT_START) can still give a faster plan, cheaply and surely. Except where the
-        # bar is the paper plan and the optimum is slower than it: there tilting pays, and an
-        # optimum behind the paper plan is a poor local one, not the discretisation scatter of
-        # near-vertical lines (whose bar is the S-curve), so the tilted S-curve start is solved
-        # too and the faster optimum kept. Found by the release property profile: a 2 mm x 11 mm
-        # object on a 1.8 m line, 0.07 % behind its paper plan from the paper start, 0.55 % ahead
-        # of it from the S-curve start
-        within = best is not None and best[0].duration <= bar * (1 + NEVER_SLOWER_TOL)
-        second_tilted = (start_name == "scurve" and start_tilt and best is not None
-                         and ref_traj.duration < scurve_plan[0].duration and best[0].duration > bar)
-        steep_start = steep and start_name == "cold"
-        if within and not (level and scurve_plan[0].duration < best[0].duration) and not second_tilted \
-                and not steep_start:
-            continue
-        if start_name == "scurve":
-            r_traj, r_info = scurve_plan
-        else:
-            r_traj, r_info = ref_traj, ref_info
-        solved = _solve_from(task, ocp, start_name, r_traj, r_info, start_tilt, roll, max_rounds, budget,
-                             exempt=level, exact_only=within and level)
-        if solved is None:  # (its guess is not the S-curve exactly)
-            continue
-        traj, sol, rounds, margin, limits, unit = solved
-        all_rounds += rounds
-        ok = traj is not None and rounds[-1]["success"]
-        unconfirmed = None
-        if ok and tilt and not start_tilt:
-            # the level-tray optimum is a KKT point of the restricted problem only: polish it in
-            # the tilted one (its tilt gradient is not zero on an inclined line)
-            # after an optimum within the tolerance above the bar: from the exact S-curve
-            # (EXACT_START converged) with its multipliers, the tilted problem's primal-dual warm
-            # start stays at (or moves down from) the S-curve instead of drifting to a slower
-            # neighbour (near-vertical lines: 1-75 iterations). Not after slower starts: there it
-            # took 156-223 iterations on the robot's re-plans (scaled limits), the tries from the
-            # S-curve 36-51
-            exact = within and rounds[0].get("attempt") == EXACT_START and rounds[0]["success"]
-            polish = _solve_from(task, ocp, POLISH_START, None, None, True, roll, max_rounds, budget,
-                                 initial=(sol.w, *unit), multipliers=(sol.lam_x, sol.lam_g) if exact else None) \
-                if not budget.spent else None
-            if polish is not None:
-                all_rounds += polish[2]
-            if polish is not None and polish[0] is not None and polish[2][-1]["success"] \
-                    and polish[0].duration <= traj.duration * (1 + NEVER_SLOWER_TOL):
-                traj, sol, rounds, margin, limits, unit = polish
+    spec = None
+    if speculate and ("scurve", True) in starts[1:]:
+        spec = speculative_start(lambda: _solve_from(task, ocp, "scurve", *scurve_plan, True, roll, max_rounds, budget))
+    try:
+        for start_name, start_tilt in starts:
+            # the level-tray start (cheap, and its optimum is the exact S-curve) is exempt from the
+            # iteration budget, not from the time limit
+            level = warm_start != "cold" and tilt and not start_tilt
+            if all_rounds and (budget.out_of_time or (budget.spent and not level)):
+                timed_out = True
+                break
+            # converged within the tolerance above the bar: only the level-tray start from the exact
+            # S-curve (EXACT_START) can still give a faster plan, cheaply and surely. Except where the
+            # bar is the paper plan and the optimum is slower than it: there tilting pays, and an
+            # optimum behind the paper plan is a poor local one, not the discretisation scatter of
+            # near-vertical lines (whose bar is the S-curve), so the tilted S-curve start is solved
+            # too and the faster optimum kept. Found by the release property profile: a 2 mm x 11 mm
+            # object on a 1.8 m line, 0.07 % behind its paper plan from the paper start, 0.55 % ahead
+            # of it from the S-curve start
+            within = best is not None and best[0].duration <= bar * (1 + NEVER_SLOWER_TOL)
+            second_tilted = (start_name == "scurve" and start_tilt and best is not None
+                             and ref_traj.duration < scurve_plan[0].duration and best[0].duration > bar)
+            steep_start = steep and start_name == "cold"
+            if within and not (level and scurve_plan[0].duration < best[0].duration) and not second_tilted \
+                    and not steep_start:
+                continue
+            if start_name == "scurve":
+                r_traj, r_info = scurve_plan
             else:
-                unconfirmed = ("not run: budget spent" if polish is None else polish[2][-1]["status"])
-        # (after a converged optimum within the tolerance, a level-tray optimum the tilted
-        # re-solve did not confirm does not replace it)
-        if ok and (best is None or traj.duration < best[0].duration) and not (within and unconfirmed is not None):
-            best = (traj, sol, rounds, margin, limits, unconfirmed)
-        if traj is not None:
-            last_usable = (traj, sol, rounds, margin, limits, None)
-        # (on a steep line not before the cold start)
-        if best is not None and (warm_start == "cold" or best[0].duration <= bar) \
-                and not (steep and start_name == ref_name):
-            break
+                r_traj, r_info = ref_traj, ref_info
+            solved = spec.take(budget) if (spec is not None and start_name == "scurve" and start_tilt) else None
+            if solved is None:
+                solved = _solve_from(task, ocp, start_name, r_traj, r_info, start_tilt, roll, max_rounds, budget,
+                                     exempt=level, exact_only=within and level)
+            if solved is None:  # (its guess is not the S-curve exactly)
+                continue
+            traj, sol, rounds, margin, limits, unit = solved
+            all_rounds += rounds
+            ok = traj is not None and rounds[-1]["success"]
+            unconfirmed = None
+            if ok and tilt and not start_tilt:
+                # the level-tray optimum is a KKT point of the restricted problem only: polish it in
+                # the tilted one (its tilt gradient is not zero on an inclined line)
+                # after an optimum within the tolerance above the bar: from the exact S-curve
+                # (EXACT_START converged) with its multipliers, the tilted problem's primal-dual warm
+                # start stays at (or moves down from) the S-curve instead of drifting to a slower
+                # neighbour (near-vertical lines: 1-75 iterations). Not after slower starts: there it
+                # took 156-223 iterations on the robot's re-plans (scaled limits), the tries from the
+                # S-curve 36-51
+                exact = within and rounds[0].get("attempt") == EXACT_START and rounds[0]["success"]
+                polish = _solve_from(task, ocp, POLISH_START, None, None, True, roll, max_rounds, budget,
+                                     initial=(sol.w, *unit), multipliers=(sol.lam_x, sol.lam_g) if exact else None) \
+                    if not budget.spent else None
+                if polish is not None:
+                    all_rounds += polish[2]
+                if polish is not None and polish[0] is not None and polish[2][-1]["success"] \
+                        and polish[0].duration <= traj.duration * (1 + NEVER_SLOWER_TOL):
+                    traj, sol, rounds, margin, limits, unit = polish
+                else:
+                    unconfirmed = ("not run: budget spent" if polish is None else polish[2][-1]["status"])
+            # (after a converged optimum within the tolerance, a level-tray optimum the tilted
+            # re-solve did not confirm does not replace it)
+            if ok and (best is None or traj.duration < best[0].duration) and not (within and unconfirmed is not None):
+                best = (traj, sol, rounds, margin, limits, unconfirmed)
+            if traj is not None:
+                last_usable = (traj, sol, rounds, margin, limits, None)
+            # (on a steep line not before the cold start)
+            if best is not None and (warm_start == "cold" or best[0].duration <= bar) \
+                    and not (steep and start_name == ref_name):
+                break
+    finally:
+        if spec is not None:
+            spec.cancel()
     if best is None:
         # no start converged: keep the last finite iterate for inspection (a later start that
         # crashed or ran out of time gave none)

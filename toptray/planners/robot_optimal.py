@@ -17,8 +17,8 @@ Procedure:
    node states (:func:`consistent_joint_guess`): the NLP starts with closed collocation gaps.
 4. **Solve** the robot NLP (:mod:`toptray.robot.ocp`), then **check at 1 kHz and tighten** as the
    tray-level planner does: the contact margin, the Cartesian limits, the torque limits
-   (``torque_scale``), the torque-rate limits (``rate_scale``; exact rates,
-   :func:`toptray.robot.trajectory.torque_rates`) and the joint velocity limits
+   (``torque_scale``), the torque-rate limits (``rate_scale``; the samples' ``dtau``,
+   :mod:`toptray.robot.trajectory`) and the joint velocity limits
    (``velocity_scale``) are divided by their measured excess rho on the exact 1 kHz samples
    (by rho^(1.2 * 2^k) for a bound that k earlier rounds have tightened already,
    :data:`REPEAT_OVERSHOOT_FACTOR`) and the problem is re-solved with a primal-dual warm start. Every solve tries the solvers of :data:`toptray.robot.ocp.ROBOT_ATTEMPTS` in
@@ -57,7 +57,7 @@ from ..robot.compiled import CompileError
 from ..robot.ik import joint_limit_margin, solve_ik, solve_ik_pose, tray_pose
 from ..robot.ocp import NJ, ROBOT_ATTEMPTS, get_robot_ocp
 from ..robot.panda import DEFAULT_TRAY_OFFSET, load_panda, ready_configuration
-from ..robot.trajectory import JointTrajectory, torque_rates
+from ..robot.trajectory import JointTrajectory
 from .optimal import (DEFAULT_INTERIOR, MAX_ROUNDS, TIGHTEN_OVERSHOOT, TIGHTEN_TARGET, TIME_LIMIT, Budget, plan_optimal,
                       tightened, tightened_margin)
 
@@ -90,6 +90,12 @@ STEEP_COLD_START = False
 #: -0.019 %), and the time outside the robot NLP 6.0 -> 4.7 s (seven lines), 10.4 -> 9.2 s
 #: (robot map) and 18.1 -> 14.5 s (random tasks; the 0.3 m sideways line 1.4 -> 0.7 s)
 REPLAN_LEVEL_START = False
+#: the re-plans of the warm start solve their tilted S-curve start (run where the paper start's
+#: optimum is slower than the paper plan: 14 of the 40 re-plans of the 20 lines of bench_robot
+#: and the robot map) in a forked child alongside the paper start, where two cores are usable
+#: (``plan_optimal(speculate=True)``): the same guess bit for bit, the S-curve start's time
+#: (0.1-0.28 s) overlapped with the paper start's
+SPECULATE_REPLANS = True
 #: largest tray tilt [deg] of a start configuration: the object must stand on a level tray at
 #: rest (0.01 deg would move the CoP of the paper's cylinder by 0.2 % of its radius)
 START_TILT_TOL = 1e-4
@@ -327,7 +333,8 @@ def _reference_for_robot(rob, task, q0, tray_traj, N, n_cruise, interior, solver
         try:
             tray_traj, _ = plan_optimal(task.replace(limits=lim), N=N, interior=interior, solver=solver,
                                         warm_start=warm_start, tilt=tilt, refine=False, time_limit=_tray_time_limit(budget),
-                                        steep_cold_start=STEEP_COLD_START, level_start=REPLAN_LEVEL_START)
+                                        steep_cold_start=STEEP_COLD_START, level_start=REPLAN_LEVEL_START,
+                                        speculate=SPECULATE_REPLANS)
         except Infeasible:
             break
     return best
@@ -367,7 +374,7 @@ def round_excess(rob, task, traj) -> dict | None:
     # 0.3 m cylinder on (0.2, 0, -0.3) m: 1.07 of the limit, and its plan failed the check
     # before this tightening)
     return {"contact": rho_contact, **rho, "torque": float(np.max(np.abs(smp.tau) / lim.torque)),
-            "torque rate": float(np.max(np.abs(torque_rates(rob, smp)) / lim.torque_rate)),
+            "torque rate": float(np.max(np.abs(smp.dtau) / lim.torque_rate)),
             "joint velocity": float(np.max(np.abs(smp.dq) / lim.velocity)),
             "position": np.maximum(np.max(lim.position_min - smp.q, axis=0), np.max(smp.q - lim.position_max, axis=0))}
 

@@ -7,7 +7,9 @@ transcription): position and rotation of the tray frame, its world-aligned veloc
 velocity, classical acceleration and angular acceleration; the linear and angular jerks are
 central differences of those accelerations over +-1e-6 s of the exact polynomial q(t)
 (truncation O(1e-12 d^3a/dt^3), far below the limits' scale). The joint torques are numeric
-``pinocchio.rnea`` of (q, q', q'') with the payload.
+``pinocchio.rnea`` of (q, q', q'') with the payload, and their rates (``dtau``, for the planner's
+own checks) central differences of it over the same +-1e-6 s (rounding about 1e-16 |tau| / 1e-6
+s, 1e-8 N m/s; :func:`torque_rates` gives them exactly, 3.5 times slower).
 """
 
 from __future__ import annotations
@@ -36,6 +38,9 @@ class RobotSamples(Samples):
     ddq: np.ndarray = None
     dddq: np.ndarray = None
     tau: np.ndarray = None
+    #: the torque rates [N m / s]: central differences of numeric ``pinocchio.rnea`` over
+    #: +-JERK_STEP of the exact polynomial q(t), as the jerk columns (:meth:`JointTrajectory.sample`)
+    dtau: np.ndarray = None
 
 
 def _quaternion(R: np.ndarray) -> np.ndarray:
@@ -71,6 +76,23 @@ class JointTrajectory:
         t = np.atleast_1d(np.asarray(t, dtype=float))
         return np.column_stack([s.evaluate(t, order) for s in self.joints])
 
+    def _accelerations(self, q, dq, ddq):
+        """The tray frame's world-aligned classical acceleration and angular acceleration (n, 3)
+        and the joint torques (n, 7) at joint states (q, dq, ddq) (n, 7)."""
+        import pinocchio as pin
+
+        model, fid = self.robot.model, self.robot.tray_frame
+        data = model.createData()
+        ref = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+        n = q.shape[0]
+        a, al, tau = np.empty((n, 3)), np.empty((n, 3)), np.empty((n, model.nv))
+        for i in range(n):
+            pin.forwardKinematics(model, data, q[i], dq[i], ddq[i])
+            A = pin.getFrameClassicalAcceleration(model, data, fid, ref)
+            a[i], al[i] = A.linear, A.angular
+            tau[i] = pin.rnea(model, data, q[i], dq[i], ddq[i])
+        return a, al, tau
+
     def _cartesian(self, q, dq, ddq):
         import pinocchio as pin
 
@@ -97,13 +119,10 @@ class JointTrajectory:
         t = np.atleast_1d(np.asarray(t, dtype=float))
         q, dq, ddq, dddq = (self.joint_state(t, k) for k in range(4))
         c = self._cartesian(q, dq, ddq)
-        acc = {}
-        for sign in (1.0, -1.0):
-            ts = np.clip(t + sign * JERK_STEP, 0.0, self.duration)
-            acc[sign] = (self._cartesian(*(self.joint_state(ts, k) for k in range(3))), ts)
-        dt = acc[1.0][1] - acc[-1.0][1]
-        jerk = (acc[1.0][0]["a"] - acc[-1.0][0]["a"]) / dt[:, None]
-        ang_jerk = (acc[1.0][0]["al"] - acc[-1.0][0]["al"]) / dt[:, None]
+        ahead, behind = (self._accelerations(*(self.joint_state(ts, k) for k in range(3)))
+                         for ts in (np.clip(t + JERK_STEP, 0.0, self.duration), np.clip(t - JERK_STEP, 0.0, self.duration)))
+        dt = (np.clip(t + JERK_STEP, 0.0, self.duration) - np.clip(t - JERK_STEP, 0.0, self.duration))[:, None]
+        jerk, ang_jerk, dtau = ((x1 - x0) / dt for x1, x0 in zip(ahead, behind))
         model, data = self.robot.model, self.robot.model.createData()
         tau = np.array([pin.rnea(model, data, q[i], dq[i], ddq[i]) for i in range(t.size)])
         quat = np.array([_quaternion(R) for R in c["R"]])
@@ -112,7 +131,7 @@ class JointTrajectory:
             if quat[i] @ quat[i - 1] < 0:
                 quat[i] = -quat[i]
         return RobotSamples(t, c["p"], c["v"], c["a"], jerk, quat, c["R"], c["w"], c["al"], ang_jerk,
-                            q=q, dq=dq, ddq=ddq, dddq=dddq, tau=tau)
+                            q=q, dq=dq, ddq=ddq, dddq=dddq, tau=tau, dtau=dtau)
 
     def sample_1khz(self) -> RobotSamples:
         """The samples at 1 kHz, computed once per trajectory (the planner's last check and the
