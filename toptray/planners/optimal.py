@@ -394,6 +394,12 @@ def usable_cores() -> int:
         return os.cpu_count() or 1
 
 
+#: how long [s] past the plan's time limit a :class:`SpeculativeStart` is waited for before it
+#: is killed and its start solved in-process (which then stops at once): its solves stop at the
+#: time limit themselves, IPOPT's between two iterations
+SPECULATION_GRACE = 5.0
+
+
 class SpeculativeStart:
     """A start's :func:`_solve_from`, solved in a forked child (:class:`~toptray.deadline.ForkedCall`)
     while the caller solves the starts before it. The child begins with the caller's
@@ -408,9 +414,9 @@ class SpeculativeStart:
     def take(self, budget: Budget):
         """The child's result, its iterations spent from ``budget``; None (to be solved in-process)
         if the child failed or the caller's budget would have changed its course."""
-        try:
-            solved = self._call.result()
-        except RuntimeError:
+        try:  # (the child's solves stop at the plan's time limit; a child past it is killed)
+            solved = self._call.result(max(budget.time_left, 0.0) + SPECULATION_GRACE)
+        except RuntimeError:  # (DeadlineExceeded included)
             return None
         spent = sum(r["iterations"] for r in solved[2])
         if budget.iterations_left - spent <= 0:
