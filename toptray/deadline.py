@@ -1,4 +1,4 @@
-"""Run a solver call with a wall-clock deadline, in a forked child process.
+"""Solver calls in forked child processes: with a wall-clock deadline, or alongside the caller.
 
 Some solvers can stop making progress inside one iteration (fatrop was seen to spend minutes
 in iteration 24 of a tightening re-solve of the paper's experiment at N = 6, with the
@@ -8,6 +8,10 @@ pickled result through a pipe; the parent waits at most ``seconds`` and kills it
 A crash of the solver in the child is reported instead of taking the process down.
 
 Where ``os.fork`` is unavailable (Windows) the call runs in-process without a deadline.
+
+The same child (:class:`ForkedCall`) also runs a solve the caller may need next while the caller
+solves another (:class:`toptray.planners.optimal.SpeculativeStart`): the child computes from the
+process as it was at the fork, so its result is the caller's own, and it is killed if not needed.
 
 IPOPT itself checks a Python callback between its iterations (:class:`IterationDeadline`): a
 solve that keeps iterating is stopped there at a deadline, and its last iterate is kept.
@@ -21,6 +25,7 @@ import pickle
 import select
 import signal
 import time
+import warnings
 
 import casadi as ca
 
@@ -37,7 +42,12 @@ class ForkedCall:
 
     def __init__(self, fn):
         r, w = os.pipe()
-        pid = os.fork()
+        with warnings.catch_warnings():
+            # Python >= 3.12 warns of fork() in a process with other threads (BLAS worker
+            # threads, idle here): the child runs only ``fn``, in libraries that reset their
+            # state after a fork (glibc's malloc, OpenBLAS: pthread_atfork), and leaves by os._exit
+            warnings.filterwarnings("ignore", message=r".*multi-threaded.*fork", category=DeprecationWarning)
+            pid = os.fork()
         if pid == 0:  # child: never return into the caller's stack
             code = 0
             try:
