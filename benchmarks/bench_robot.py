@@ -7,7 +7,7 @@
    and of the whole plan (tray-level warm start, IK, NLP, 1 kHz checks), with the number of
    NLP variables and iterations; the tray-level optimum's time of the same run for the ratio;
    once with the stage derivatives evaluated by CasADi (``compile=False``), once compiled
-   (``compile=True``; the first build compiles unless the cache has them).
+   (``compile=True``; the first build compiles unless the cache has them), and their ratios.
 2. Four lines: robot T* next to the tray-level T* (same mesh size), how much slower, and the
    constraints that bind (1 kHz ratio to the limit >= 0.999).
 3. Cost of one call of the NLP's Hessian and Jacobian: assembled from per-stage functions
@@ -51,7 +51,7 @@ def main(argv=None) -> int:
     task = Task(np.array(PAPER_DELTA), Cylinder(0.008, 0.2))
 
     print(f"1. robot-level plan of the paper's experiment (median of {reps}; the NLP is built once first)")
-    res = None
+    res, medians = None, {}
     for compile_ in (False, True):
         t0 = time.perf_counter()
         plan(task, "optimal", robot="panda", max_rounds=0, compile=compile_)  # build the NLP (not timed)
@@ -64,12 +64,15 @@ def main(argv=None) -> int:
             nlp.append(r.info["solve_time_nlp"])
         res = res or r
         i = r.info
+        medians[compile_] = (statistics.median(nlp), statistics.median(total))
         print(f"   derivatives {i['derivatives']:9s}: NLP {statistics.median(nlp):.2f} s, whole plan {statistics.median(total):.2f} s "
               f"(target <= 2 s, stretch <= 0.5 s); {i['n_variables']} variables, {i['n_constraints']} constraints, "
               f"{i['iterations']} iterations over {len(i['rounds'])} solves ({1e3 * statistics.median(nlp) / max(i['iterations'], 1):.0f} ms "
               f"each); first plan incl. build {build:.0f} s")
         print(f"   T* robot {r.duration:.4f} s, tray-level {i['tray_level_duration']:.4f} s; status {r.status.value}; "
               f"kinematics: {i['kinematics_backend']}")
+    (nlp_vm, whole_vm), (nlp_c, whole_c) = medians[False], medians[True]
+    print(f"   compiled against CasADi's evaluation, this run: NLP {nlp_c / nlp_vm:.2f}, whole plan {whole_c / whole_vm:.2f}")
 
     print("\n2. robot against tray-level optimum (N = 6 both)")
     print(f"   {'line':30s} {'tray T*':>8s} {'robot T*':>9s} {'slower':>7s}  status    binds")
