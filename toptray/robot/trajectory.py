@@ -119,9 +119,9 @@ class JointTrajectory:
         t = np.atleast_1d(np.asarray(t, dtype=float))
         q, dq, ddq, dddq = (self.joint_state(t, k) for k in range(4))
         c = self._cartesian(q, dq, ddq)
-        ahead, behind = (self._accelerations(*(self.joint_state(ts, k) for k in range(3)))
-                         for ts in (np.clip(t + JERK_STEP, 0.0, self.duration), np.clip(t - JERK_STEP, 0.0, self.duration)))
-        dt = (np.clip(t + JERK_STEP, 0.0, self.duration) - np.clip(t - JERK_STEP, 0.0, self.duration))[:, None]
+        t_ahead, t_behind = (np.clip(t + sign * JERK_STEP, 0.0, self.duration) for sign in (1.0, -1.0))
+        ahead, behind = (self._accelerations(*(self.joint_state(ts, k) for k in range(3))) for ts in (t_ahead, t_behind))
+        dt = (t_ahead - t_behind)[:, None]
         jerk, ang_jerk, dtau = ((x1 - x0) / dt for x1, x0 in zip(ahead, behind))
         model, data = self.robot.model, self.robot.model.createData()
         tau = np.array([pin.rnea(model, data, q[i], dq[i], ddq[i]) for i in range(t.size)])
