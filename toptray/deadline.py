@@ -110,6 +110,14 @@ class ForkedCall:
 FORK_AVAILABLE = hasattr(os, "fork")
 
 
+def usable_cores() -> int:
+    """The CPU cores this process may run on."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # pragma: no cover - not Linux
+        return os.cpu_count() or 1
+
+
 def call_with_deadline(fn, seconds: float):
     """``fn()`` with at most ``seconds`` of wall time, in a forked child (:class:`ForkedCall`);
     its result must be picklable. In-process without a deadline where ``os.fork`` is unavailable.

@@ -55,7 +55,6 @@ round, the NLP's per-constraint residuals at the nodes, the tightened margin and
 
 from __future__ import annotations
 
-import os
 import time
 from dataclasses import asdict, replace
 
@@ -63,7 +62,7 @@ import numpy as np
 
 from .. import options
 from ..check import check_samples, excess_ratios
-from ..deadline import FORK_AVAILABLE, ForkedCall
+from ..deadline import FORK_AVAILABLE, ForkedCall, usable_cores
 from ..errors import Infeasible, SolverFailed
 from ..model import Task
 from ..ocp import ACCEPTABLE_STATUS, ATTEMPTS, NX, MotionScales, get_ocp
@@ -384,14 +383,6 @@ def _solve_from(task, ocp, start_name, ref_traj, ref_info, tilt, roll, max_round
             limits = replace(limits, **changes)
         w0, lam = sol.w, (sol.lam_x, sol.lam_g)
     return traj, sol, rounds, margin, limits, (h_ref, scale, ramp_max)
-
-
-def usable_cores() -> int:
-    """The CPU cores this process may run on."""
-    try:
-        return len(os.sched_getaffinity(0))
-    except AttributeError:  # pragma: no cover - not Linux
-        return os.cpu_count() or 1
 
 
 #: how long [s] past the plan's time limit a :class:`SpeculativeStart` is waited for before it
