@@ -1,4 +1,4 @@
-"""The compiled-function cache (toptray.robot.compiled): built for this CPU where it can be
+"""The compiled-function cache (toptray.compiled): built for this CPU where it can be
 identified, never loaded on another CPU, portable where the compiler refuses -march=native.
 
 The compiler is the system's ``cc`` behind a logging wrapper script, so that the tests see the
@@ -13,7 +13,7 @@ import stat
 import casadi as ca
 import pytest
 
-from toptray.robot import compiled as comp
+from toptray import compiled as comp
 
 pytestmark = pytest.mark.skipif(shutil.which("cc") is None, reason="no C compiler on this machine")
 

@@ -494,7 +494,7 @@ def test_a_library_in_the_cache_that_does_not_load_counts_as_missing(tmp_path, m
     nothing is compiled."""
     import casadi as ca
 
-    from toptray.robot.compiled import cached, cpu_identity, library_name
+    from toptray.compiled import cached, cpu_identity, library_name
 
     monkeypatch.setenv("TOPTRAY_CACHE", str(tmp_path))
     monkeypatch.setenv("CC", str(tmp_path / "no-such-compiler"))
@@ -508,7 +508,7 @@ def test_a_library_in_the_cache_that_does_not_load_counts_as_missing(tmp_path, m
 def test_a_missing_compiler_is_named(tmp_path, monkeypatch):
     import casadi as ca
 
-    from toptray.robot.compiled import CompileError, compiled
+    from toptray.compiled import CompileError, compiled
 
     monkeypatch.setenv("TOPTRAY_CACHE", str(tmp_path))
     monkeypatch.setenv("CC", str(tmp_path / "no-such-compiler"))

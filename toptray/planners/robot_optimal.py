@@ -53,7 +53,7 @@ from .. import options
 from ..check import check_samples, excess_ratios
 from ..errors import Infeasible, InvalidInput, SolverFailed
 from ..model import Task
-from ..robot.compiled import CompileError
+from ..compiled import CompileError
 from ..robot.ik import joint_limit_margin, solve_ik, solve_ik_pose, tray_pose
 from ..robot.ocp import NJ, ROBOT_ATTEMPTS, get_robot_ocp
 from ..robot.panda import DEFAULT_TRAY_OFFSET, load_panda, ready_configuration
@@ -514,7 +514,7 @@ def plan_robot(task: Task, *, robot="panda", start_q=None, tray_offset: float = 
                warm_start: str = "paper", tilt: bool = True, max_rounds: int = MAX_ROUNDS, compile: bool | None = None,
                time_limit: float | None = ROBOT_TIME_LIMIT):
     """Time-optimal joint plan of the Panda for ``task`` (see the module docstring).
-    ``compile``: True: the NLP's stage derivatives as compiled C (:mod:`toptray.robot.compiled`;
+    ``compile``: True: the NLP's stage derivatives as compiled C (:mod:`toptray.compiled`;
     compiled on the first plan of a shape, then loaded from the cache); None (default): the
     compiled code if its libraries are in the cache, else CasADi's evaluation of the stage
     functions (the same values bit for bit, so the same plan; ``info["derivatives"]`` says

@@ -45,7 +45,7 @@ costs 22 ms and 7 ms per call on the paper's experiment (N = 6, 22 stages) where
 derivatives of the whole MX graph cost 55 ms and 24 ms. The values are the same to rounding
 (tested against CasADi's); ``derivatives="auto"`` uses CasADi's, ``derivatives="compiled"``
 the stage functions (the large derivative functions, and the gaps and path rows of the
-constraints, :func:`compiled_function_names`) compiled to machine code (:mod:`toptray.robot.compiled`, cached on
+constraints, :func:`compiled_function_names`) compiled to machine code (:mod:`toptray.compiled`, cached on
 disk), ``derivatives="cached"`` those libraries if they are all in the cache (compiling
 nothing), else CasADi's evaluation of the stage functions; the compiled code gives the same
 values bit for bit, so the plan is the same either way (``derivatives`` of the built NLP says
@@ -69,7 +69,7 @@ from ..physics import contact_state
 from ..stagewise import (final_derivatives, mapped, stage_derivatives, stage_part_derivatives, stagewise_hessian,
                          stagewise_jacobian)
 from .casadi_dynamics import robot_functions
-from .compiled import cached, cached_or_compiled
+from ..compiled import cached, cached_or_compiled
 
 #: IPOPT's iteration cap of a tightening round's primal-dual warm start: the converged ones took
 #: 5-61 iterations on 80 random tasks (71 rounds) and at most 54 on 32 more, where one ran to the
@@ -209,7 +209,7 @@ def renamed(fn: ca.Function, name: str) -> ca.Function:
 def derivation_key(step, stage_path, reg: float, parts: dict | None = None) -> bytes:
     """What determines :func:`stage_part_derivatives`' functions: the serialized stage functions
     (6 ms; the derived Hessian's serialization takes 0.4 s), ``reg``, the code deriving them and
-    CasADi's version (with :func:`~toptray.robot.compiled.library_name`), the cache key of
+    CasADi's version (with :func:`~toptray.compiled.library_name`), the cache key of
     their compiled libraries."""
     try:
         code = inspect.getsource(stage_part_derivatives).encode()
