@@ -7,7 +7,7 @@ machine (measured on the paper's experiment; with them the stage functions of th
 values, :data:`toptray.robot.ocp.COMPILED_FUNCTIONS`), but compiling takes 40-70 s (see NATIVE_FLAGS),
 so the shared libraries are kept in a cache folder, named by a hash of what determines the
 functions (for the robot NLP the serialized stage functions they are derived from and the code
-deriving them, :func:`toptray.robot.ocp.derivation_key`: a plan that finds them cached builds
+deriving them, :func:`toptray.stagewise.derivation_key`: a plan that finds them cached builds
 neither their expression graphs, 0.3 s, nor their C source, 1.25 s), the compiler flags, the
 CasADi version and, where the code is built for this CPU's instruction set
 (:data:`NATIVE_FLAGS`), the CPU's identity: the same robot, tray offset and mesh shape compile
@@ -157,3 +157,10 @@ def _start(cc: str, flags: list, src: Path, out: Path) -> subprocess.Popen:
                                 stderr=subprocess.PIPE, text=True)
     except OSError as exc:
         raise CompileError(f"no C compiler {cc!r} ({exc})") from exc
+
+
+def renamed(fn: ca.Function, name: str) -> ca.Function:
+    """The SX function ``fn`` under another name: the same expression graph, so its compiled
+    code gives the same values (the C symbol is the name; "step" is also a libc function's)."""
+    args = fn.sx_in()
+    return ca.Function(name, args, fn.call(args), fn.name_in(), fn.name_out())

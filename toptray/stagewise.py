@@ -13,6 +13,9 @@ the solver is built.
 
 from __future__ import annotations
 
+import inspect
+import marshal
+
 import casadi as ca
 import numpy as np
 
@@ -138,3 +141,15 @@ def no_final_rows(nxs: int, npar: int) -> ca.Function:
     """The ``final`` function of an NLP without final rows (the tray-level NLP: its end
     conditions are bounds): (x, P) -> a 0 x 1 vector, for :func:`stage_derivatives`."""
     return ca.Function("final", [ca.SX.sym("x", nxs), ca.SX.sym("P", npar)], [ca.SX(0, 1)])
+
+
+def derivation_key(step, stage_path, reg: float, parts: dict | None = None) -> bytes:
+    """What determines :func:`stage_part_derivatives`' functions (and of the stage functions themselves): the serialized stage functions
+    (6 ms; the derived Hessian's serialization takes 0.4 s), ``reg``, the code deriving them and
+    CasADi's version (with :func:`~toptray.compiled.library_name`), the cache key of
+    their compiled libraries."""
+    try:
+        code = inspect.getsource(stage_part_derivatives).encode()
+    except (OSError, TypeError):  # no source shipped: the compiled code object (with line numbers)
+        code = marshal.dumps(stage_part_derivatives.__code__)
+    return (step.serialize() + stage_path.serialize() + repr(float(reg)) + repr(parts)).encode() + code

@@ -55,21 +55,19 @@ which it uses).
 from __future__ import annotations
 
 import functools
-import inspect
-import marshal
 import time
 
 import casadi as ca
 import numpy as np
 
+from ..compiled import cached, cached_or_compiled, renamed
 from ..deadline import IterationDeadline
 from ..model import Cylinder
 from ..ocp import NO_PARAMETER_MULTIPLIERS, ROBUST_OPTIONS, WARM_START_OPTIONS, converged, scaled_solve, solver_variant
 from ..physics import contact_state
-from ..stagewise import (final_derivatives, mapped, stage_derivatives, stage_part_derivatives, stagewise_hessian,
-                         stagewise_jacobian)
+from ..stagewise import (derivation_key, final_derivatives, mapped, stage_derivatives, stage_part_derivatives,
+                         stagewise_hessian, stagewise_jacobian)
 from .casadi_dynamics import robot_functions
-from ..compiled import cached, cached_or_compiled
 
 #: IPOPT's iteration cap of a tightening round's primal-dual warm start: the converged ones took
 #: 5-61 iterations on 80 random tasks (71 rounds) and at most 54 on 32 more, where one ran to the
@@ -155,7 +153,7 @@ REG_ROBOT = 1e-7
 def compiled_function_names(interior: int) -> tuple:
     """The stage functions a plan with compiled derivatives and ``interior`` points per interval
     evaluates as compiled code (in this order in the cache, all from one
-    :func:`derivation_key`): the stage Hessian's parts (:func:`hessian_parts`) and the stage
+    :func:`~toptray.stagewise.derivation_key`): the stage Hessian's parts (:func:`hessian_parts`) and the stage
     Jacobian, and the gaps' and path rows' own values, ``step`` and ``stage_path`` under the
     names ``stage_step`` and ``stage_rows``. IPOPT evaluates the constraints at every trial
     point and again with every Jacobian (the Jacobian function's first output); measured at a
@@ -197,25 +195,6 @@ COMPILED_FUNCTIONS = compiled_function_names(2)
 #: 18.2 ms per iteration. (CasADi's virtual machine does gain from two threads: its stage
 #: Hessian costs 22.5 ms on two and 42 ms on one.)
 COMPILED_THREADS = 1
-
-
-def renamed(fn: ca.Function, name: str) -> ca.Function:
-    """The SX function ``fn`` under another name: the same expression graph, so its compiled
-    code gives the same values (the C symbol is the name; "step" is also a libc function's)."""
-    args = fn.sx_in()
-    return ca.Function(name, args, fn.call(args), fn.name_in(), fn.name_out())
-
-
-def derivation_key(step, stage_path, reg: float, parts: dict | None = None) -> bytes:
-    """What determines :func:`stage_part_derivatives`' functions: the serialized stage functions
-    (6 ms; the derived Hessian's serialization takes 0.4 s), ``reg``, the code deriving them and
-    CasADi's version (with :func:`~toptray.compiled.library_name`), the cache key of
-    their compiled libraries."""
-    try:
-        code = inspect.getsource(stage_part_derivatives).encode()
-    except (OSError, TypeError):  # no source shipped: the compiled code object (with line numbers)
-        code = marshal.dumps(stage_part_derivatives.__code__)
-    return (step.serialize() + stage_path.serialize() + repr(float(reg)) + repr(parts)).encode() + code
 
 
 def robot_blocks(N: int, n_cruise: int) -> list[str]:
