@@ -3,9 +3,11 @@
     python benchmarks/bench_optimal.py [--repeats N] [--quick]
 
 1. Solve time of the paper's experiment (0.5 m at +22.5 deg, r = 8 mm): IPOPT warm-started from
-   the paper plan, IPOPT cold, fatrop warm; medians over repeats, ratio against the cold IPOPT
-   solve measured in the same run. "NLP" is the solver's wall time summed over the tightening
-   rounds; "plan" adds the warm-start plan, the 1 kHz checks and the trajectory.
+   the paper plan, with CasADi's evaluation of the NLP and with its stage functions compiled
+   (``compile=True``; the same iterates; skipped without a C compiler), IPOPT cold, fatrop warm;
+   medians over repeats, ratio against the cold IPOPT solve measured in the same run. "NLP" is
+   the solver's wall time summed over the tightening rounds; "plan" adds the warm-start plan,
+   the 1 kHz checks and the trajectory.
 2. T* against the mesh size N (intervals per acceleration/deceleration phase).
 3. The paper's figures: optimal at r = 4 mm against scurve at r = 3 mm (paper: 47.2 % for its
    planner), and optimal against scurve at r = 8 mm (paper: up to 25 %).
@@ -18,6 +20,7 @@ import sys
 
 from toptray import paper_task, plan
 from toptray.bench.solver import timed_plans
+from toptray.compiled import CompileError
 from toptray.ocp import get_ocp
 
 
@@ -30,9 +33,15 @@ def main(argv=None) -> int:
     task = paper_task()
     for solver in ("ipopt", "fatrop"):  # build once (not timed)
         get_ocp(15, 2, solver)
+    rows = [("ipopt cold", dict(warm_start="cold", compile=False)), ("ipopt warm (paper)", dict(compile=False))]
+    try:
+        get_ocp(15, 2, "ipopt", (), "compiled")  # compiled into the cache once (about 2.5 s), not timed
+        rows.append(("ipopt warm, compiled", dict(compile=True)))
+    except CompileError as exc:
+        print(f"(no compiled row: {exc})")
+    rows.append(("fatrop warm (paper)", dict(solver="fatrop")))
 
     print(f"1. solve time, paper experiment, N = 15 (median of {reps})")
-    rows = [("ipopt cold", dict(warm_start="cold")), ("ipopt warm (paper)", {}), ("fatrop warm (paper)", dict(solver="fatrop"))]
     cold = None
     print(f"   {'variant':22s} {'NLP s':>8s} {'plan s':>8s} {'vs cold':>8s} {'iters':>6s} {'ms/it':>6s} {'vars':>5s}  T* [s]  status")
     for name, opts in rows:

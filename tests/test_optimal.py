@@ -238,7 +238,7 @@ def test_solver_failure_is_loud():
 
     build = ocp_mod.TrayOCP(6, 1, "ipopt", (("ipopt.max_iter", 2),))
     orig = opt_mod.get_ocp
-    opt_mod.get_ocp = lambda N, interior, solver: build
+    opt_mod.get_ocp = lambda N, interior, solver, *rest: build
     try:
         res = plan(paper_task(), "optimal")
     finally:

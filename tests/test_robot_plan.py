@@ -93,7 +93,7 @@ def test_unreachable_line_exit_3_with_the_place(tmp_path, capsys):
         (["--robot", "panda", "--start", "0", "0", "0"], "--start does not apply"),
         (["--robot", "kuka"], "invalid choice: 'kuka'"),
         (["--robot", "panda", "--tray-offset", "-0.1"], "tray offset must be in [0, 0.5] m, got -0.1"),
-        (["--compile"], "--compile apply to --robot panda"),
+        (["--tray-offset", "0.05"], "--start-q and --tray-offset apply to --robot panda"),
     ],
 )
 def test_robot_bad_input_exit_2(args, needle, capsys):
@@ -519,22 +519,29 @@ def test_a_missing_compiler_is_named(tmp_path, monkeypatch):
 
 @pytest.mark.slow
 def test_cli_compile_flag_reaches_the_robot_nlp(monkeypatch, capsys):
-    """--compile builds the robot NLP with derivatives="compiled". The compiler itself is
-    replaced by a spy that returns the functions unchanged (the compiled values are tested
-    above), so this checks the wiring and that the plan still passes both checks."""
+    """--compile builds the robot NLP with derivatives="compiled", and the tray-level NLP of its
+    warm start too. The compiler itself is replaced by spies that return the functions unchanged
+    (the compiled values are tested above and in test_compiled_tray.py), so this checks the
+    wiring and that the plan still passes both checks."""
+    import toptray.ocp as tray_ocp
     import toptray.robot.ocp as robot_ocp
 
-    calls = []
+    calls, tray_calls = [], []
     monkeypatch.setattr(robot_ocp, "cached_or_compiled", lambda names, keys, build: calls.append(list(names)) or build())
+    monkeypatch.setattr(tray_ocp, "cached_or_compiled", lambda names, keys, build: tray_calls.append(list(names)) or build())
     robot_ocp.get_robot_ocp.cache_clear()
+    tray_ocp.get_ocp.cache_clear()
     try:
         code, out, err = run(["plan", "--robot", "panda", "--compile", "--json"], capsys)
     finally:
-        robot_ocp.get_robot_ocp.cache_clear()  # no NLP built with the spy outlives the test
+        robot_ocp.get_robot_ocp.cache_clear()  # no NLP built with the spies outlives the test
+        tray_ocp.get_ocp.cache_clear()
     assert code == 0, err
     obj = json.loads(out)
     assert obj["check_passed"] and obj["info"]["derivatives"] == "compiled"
+    assert obj["info"]["tray_level_derivatives"] == "compiled"
     assert calls == [list(robot_ocp.COMPILED_FUNCTIONS)]
+    assert tray_calls == [list(tray_ocp.COMPILED_TRAY_FUNCTIONS)]  # one NLP (N = 6) for all its plans
 
 
 def test_cli_compile_without_a_compiler_exit_2(tmp_path, monkeypatch, capsys):

@@ -133,6 +133,11 @@ def build_parser() -> argparse.ArgumentParser:
     g.add_argument("--time-limit", type=float, default=None, metavar="S", dest="time_limit",
                    help="wall-clock budget of the plan [s]: no new solve starts after it, and a running solve "
                         "is stopped at it (default 60; 600 with --robot)")
+    g.add_argument("--compile", action="store_true",
+                   help="evaluate the NLP's stage functions as compiled C (needs a C compiler; compiled once into "
+                   "$TOPTRAY_CACHE or ~/.cache/toptray: about 2.5 s for the tray-level NLP, about 40 s for the robot's "
+                   "per tray offset, any object; without --compile, libraries already there are used: the same plan, "
+                   "bit for bit)")
     g = pp.add_argument_group("robot (with --method optimal)")
     g.add_argument("--robot", choices=["panda"], default=None,
                    help="plan the joint motion of a Franka Panda holding the tray (exports q1..q7, tau1..tau7 too)")
@@ -140,10 +145,6 @@ def build_parser() -> argparse.ArgumentParser:
                    help="start configuration [rad], the tray level (default: the ready configuration with the tray level)")
     g.add_argument("--tray-offset", type=float, default=None, metavar="D", dest="tray_offset",
                    help="distance of the object's base centre above the flange along its axis [m] (default 0.05)")
-    g.add_argument("--compile", action="store_true",
-                   help="evaluate the robot NLP's stage derivatives as compiled C (needs a C compiler; the first plan for "
-                   "a tray offset compiles for about 40 s, later ones (any object) load from $TOPTRAY_CACHE or "
-                   "~/.cache/toptray; without --compile, libraries already there are used: the same plan, bit for bit)")
 
     pc = sub.add_parser("check", help="check a trajectory CSV independently (finite differences of its poses)",
                         formatter_class=argparse.RawDescriptionHelpFormatter,
@@ -270,8 +271,8 @@ def _cmd_plan(args) -> int:
     _check_writable("--out", args.out)
     _check_writable("--plot", args.plot)
     options = {}
-    if args.robot is None and (args.start_q is not None or args.tray_offset is not None or args.compile):
-        raise InvalidInput("--start-q, --tray-offset and --compile apply to --robot panda")
+    if args.robot is None and (args.start_q is not None or args.tray_offset is not None):
+        raise InvalidInput("--start-q and --tray-offset apply to --robot panda")
     if args.robot is not None:
         if args.method != "optimal":
             raise InvalidInput(f"--robot needs --method optimal, not {args.method!r}")
@@ -293,11 +294,12 @@ def _cmd_plan(args) -> int:
             options.update(robot=args.robot, start_q=args.start_q)
             if args.tray_offset is not None:
                 options["tray_offset"] = args.tray_offset
-            if args.compile:
-                options["compile"] = True
-    elif args.no_tilt or args.mesh is not None or args.solver != "ipopt" or args.warm_start != "paper" or args.time_limit is not None:
-        raise InvalidInput(f"--no-tilt, --solver, --warm-start, --mesh and --time-limit apply to --method optimal, "
-                           f"not {args.method!r}")
+        if args.compile:
+            options["compile"] = True
+    elif (args.no_tilt or args.mesh is not None or args.solver != "ipopt" or args.warm_start != "paper"
+          or args.time_limit is not None or args.compile):
+        raise InvalidInput(f"--no-tilt, --solver, --warm-start, --mesh, --time-limit and --compile apply to --method "
+                           f"optimal, not {args.method!r}")
     result = plan(task, args.method, **options)
     if not result.ok:
         if args.json:

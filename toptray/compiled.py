@@ -1,6 +1,8 @@
 """CasADi functions compiled to machine code with the system's C compiler, cached on disk.
 
-The robot NLP's stage Hessian and stage Jacobian (:mod:`toptray.robot.ocp`) are large SX
+Used by the robot NLP (below) and, with ``compile``, by the tray-level NLP
+(:data:`toptray.ocp.COMPILED_TRAY_FUNCTIONS`: four small stage functions, compiled in about
+2.5 s, 15 % off its NLP time). The robot NLP's stage Hessian and stage Jacobian (:mod:`toptray.robot.ocp`) are large SX
 graphs (~430k and ~120k instructions for the Panda) that IPOPT evaluates for every stage at
 every iteration. Compiled with ``cc -O1`` they run 3x and 6x faster than CasADi's virtual
 machine (measured on the paper's experiment; with them the stage functions of the constraint
@@ -135,7 +137,7 @@ def cached_or_compiled(names: list[str], keys: list[bytes], build) -> list[ca.Fu
                 jobs.append((_start(cc, [*native, *FLAGS], src, part), src, part, lib))
         if jobs:
             print(f"toptray: compiling {', '.join(lib.name for *_, lib in jobs)} into {folder} "
-                  "(about a minute, once)", file=sys.stderr, flush=True)
+                  "(once: seconds for the tray-level NLP's, about a minute for the robot NLP's)", file=sys.stderr, flush=True)
         for proc, src, part, lib in jobs:
             _, err = proc.communicate()
             if proc.returncode != 0 and native:

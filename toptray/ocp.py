@@ -45,6 +45,12 @@ of 0.23-0.24 s at N = 6), and ``toptray plan`` 0.64-0.67 s instead of 0.92-0.97 
 iterates are the same (48 tray-level tasks: every round's iterations and T* to the last digit).
 Without the parameters' multipliers (:data:`NO_PARAMETER_MULTIPLIERS`) the build takes about
 0.13 s at N = 15.
+
+With ``derivatives="compiled"`` (``plan_optimal(compile=True)``) the NLP is instead an MX graph
+of four stage functions compiled to C (:data:`COMPILED_TRAY_FUNCTIONS`, :mod:`toptray.compiled`),
+mapped over the stages, with the stage-wise Jacobian (:func:`toptray.stagewise.stagewise_jacobian`)
+in place of CasADi's Jacobian of the whole SX graph: the same values bit for bit (tested at
+random points), so the same iterates, about 15 % less NLP time.
 """
 
 from __future__ import annotations
@@ -59,10 +65,12 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
+from .compiled import cached, cached_or_compiled, renamed
 from .deadline import DeadlineExceeded, IterationDeadline, call_with_deadline
 from .model import Cylinder, Task
 from .physics import contact_state
-from .stagewise import no_final_rows, stage_derivatives, stagewise_hessian
+from .stagewise import (derivation_key, final_derivatives, mapped, no_final_rows, stage_derivatives,
+                        stagewise_hessian, stagewise_jacobian)
 
 NX = 9  # motion states: (s, s', s''), (phi, phi', phi''), (psi, psi', psi'')
 NXS, NUS = NX + 1, 4  # stage state (motion, interval length h), stage input (3 jerks, dh)
@@ -428,9 +436,11 @@ class TrayOCP:
     a block are equal and every block has its own free length.
     """
 
-    def __init__(self, N: int, interior: int = 2, solver: str = "ipopt", options: tuple = ()):
+    def __init__(self, N: int, interior: int = 2, solver: str = "ipopt", options: tuple = (), derivatives: str = "sx"):
         if solver not in ("ipopt", "fatrop"):
             raise ValueError(f"unknown solver {solver!r}")
+        if derivatives not in ("sx", "compiled", "cached"):
+            raise ValueError(f"unknown derivatives {derivatives!r}")
         self.N, self.interior, self.solver_name = N, interior, solver
         self.blocks = stage_blocks(N)
         K = self.K = len(self.blocks)
@@ -448,21 +458,38 @@ class TrayOCP:
         stage_path = ca.Function("stage_path", [xs, us, P], [ca.vertcat(*pts)])
         self.n_path = NPATH * (interior + 1)
 
-        Xs = [ca.SX.sym(f"x{k}", NXS) for k in range(K + 1)]
-        Us = [ca.SX.sym(f"u{k}", NUS) for k in range(K)]
-        w, g, eq = [], [], []
-        for k in range(K):
-            w += [Xs[k], Us[k]]
-            g.append(Xs[k + 1] - step(Xs[k], Us[k], P))
-            eq += [True] * NXS
-            g.append(stage_path(Xs[k], Us[k], P))
-            eq += [False] * self.n_path
-        w.append(Xs[K])
+        final = no_final_rows(NXS, NP)
+        # the compiled stage functions (derivatives "compiled", or "cached" if they are in the
+        # cache), None where CasADi evaluates the NLP
+        lib = _compiled_stage_functions(step, stage_path, derivatives) if solver == "ipopt" else None
+        self.derivatives = "sx" if lib is None else "compiled"
         self.nw = K * (NXS + NUS) + NXS
-        # time (in units of h_ref) plus a tiny jerk regularization against flat directions
-        # (intervals of zero length); it moves T* by O(REG) relative
-        f = ca.sum1(ca.vertcat(*[Xs[k][NX] for k in range(K)])) + REG * ca.sumsqr(ca.vertcat(*[Us[k][:3] for k in range(K)]))
-        nlp = {"x": ca.vertcat(*w), "p": P, "f": f, "g": ca.vertcat(*g)}
+        eq = ([True] * NXS + [False] * self.n_path) * K
+        if lib is None:
+            Xs = [ca.SX.sym(f"x{k}", NXS) for k in range(K + 1)]
+            Us = [ca.SX.sym(f"u{k}", NUS) for k in range(K)]
+            w, g = [], []
+            for k in range(K):
+                w += [Xs[k], Us[k]]
+                g += [Xs[k + 1] - step(Xs[k], Us[k], P), stage_path(Xs[k], Us[k], P)]
+            w.append(Xs[K])
+            # time (in units of h_ref) plus a tiny jerk regularization against flat directions
+            # (intervals of zero length); it moves T* by O(REG) relative
+            f = ca.sum1(ca.vertcat(*[Xs[k][NX] for k in range(K)])) + REG * ca.sumsqr(ca.vertcat(*[Us[k][:3] for k in range(K)]))
+            nlp = {"x": ca.vertcat(*w), "p": P, "f": f, "g": ca.vertcat(*g)}
+        else:
+            # the same NLP as an MX graph of the compiled stage functions, mapped over the stages
+            # (the same values bit for bit: tests/test_compiled_tray.py)
+            stride = NXS + NUS
+            wv, Pv = ca.MX.sym("w", self.nw), ca.MX.sym("p", NP)
+            Z = ca.reshape(wv[:K * stride], stride, K)
+            X, U = ca.horzcat(Z[:NXS, :], wv[K * stride:]), Z[NXS:, :]
+            Pm = ca.repmat(Pv, 1, K)
+            gaps = X[:, 1:] - mapped(lib["tray_stage_step"], K, 1)(X[:, :-1], U, Pm)
+            paths = mapped(lib["tray_stage_rows"], K, 1)(X[:, :-1], U, Pm)
+            hs = ca.vertcat(*[wv[k * stride + NX] for k in range(K)])
+            js = ca.vertcat(*[wv[k * stride + NXS + i] for k in range(K) for i in range(3)])
+            nlp = {"x": wv, "p": Pv, "f": ca.sum1(hs) + REG * ca.sumsqr(js), "g": ca.vec(ca.vertcat(gaps, paths))}
         self.ng = nlp["g"].shape[0]
         self._eq = np.array(eq)
         self._deadline = IterationDeadline(self.nw, self.ng, NP)
@@ -494,11 +521,18 @@ class TrayOCP:
                 "fatrop.tol": 1e-9,
                 "fatrop.max_iter": 3000,
             }
-        if solver == "ipopt":
+        if solver == "ipopt" and lib is None:
             # the Lagrangian's Hessian from the stage functions (toptray.stagewise): the same
             # values as CasADi's Hessian of the whole NLP (bit for bit at random points) without
             # deriving that when the solver is built (see the module docstring)
-            opts["hess_lag"] = stagewise_hessian(stage_derivatives(step, stage_path, no_final_rows(NXS, NP), REG), K)
+            opts["hess_lag"] = stagewise_hessian(stage_derivatives(step, stage_path, final, REG), K)
+        elif solver == "ipopt":
+            # the compiled stage Hessian and Jacobian, one stage after the other
+            # (toptray.robot.ocp.COMPILED_THREADS); the Jacobian of the whole SX NLP has the same
+            # values bit for bit (tests/test_compiled_tray.py)
+            d = {**final_derivatives(final), "stage_hess": lib["tray_stage_hess"], "stage_jac": lib["tray_stage_jac"]}
+            opts["hess_lag"] = stagewise_hessian(d, K, 1)
+            opts["jac_g"] = stagewise_jacobian(d, K, nlp["x"], nlp["p"], nlp["g"], 1)
         opts.update(dict(options))
         self.solver = ca.nlpsol("tray_ocp", solver, nlp, opts)
         if solver == "ipopt":
@@ -726,8 +760,42 @@ class TrayOCP:
         )
 
 
+#: the tray-level stage functions evaluated as compiled code (:mod:`toptray.compiled`) with
+#: derivatives "compiled" or "cached": the stage Hessian and Jacobian, and the gaps' and path
+#: rows' values. One set per number of interior points serves every mesh size N (compiling it
+#: takes about 2.5 s). Measured on the paper's experiment (N = 15; medians of 300 calls): the
+#: Jacobian 408 -> 130 us, the Hessian 1167 -> 244 us, the constraints 87 -> 94 us (the MX graph
+#: around them); the plan's NLP time 0.103-0.107 -> 0.088-0.092 s (medians of 7, four interleaved
+#: runs each), the same iterations and T* to the last digit
+COMPILED_TRAY_FUNCTIONS = ("tray_stage_hess", "tray_stage_jac", "tray_stage_step", "tray_stage_rows")
+
+
+def _compiled_stage_functions(step, stage_path, derivatives: str) -> dict | None:
+    """The tray-level stage functions of :data:`COMPILED_TRAY_FUNCTIONS` as compiled code, by
+    name: with ``derivatives`` "compiled" compiled into the cache first if needed, with "cached"
+    only if all are cached, else (and with "sx") None. Raises
+    :class:`~toptray.compiled.CompileError` for "compiled" without a working compiler."""
+    if derivatives == "sx":
+        return None
+    names = list(COMPILED_TRAY_FUNCTIONS)
+    keys = [derivation_key(step, stage_path, REG)] * len(names)
+    if derivatives == "cached":
+        found = cached(names, keys)
+        return None if found is None else dict(zip(names, found))
+
+    def build():
+        d = stage_derivatives(step, stage_path, no_final_rows(NXS, NP), REG)
+        return [renamed(d["stage_hess"], names[0]), renamed(d["stage_jac"], names[1]), renamed(step, names[2]),
+                renamed(stage_path, names[3])]
+
+    return dict(zip(names, cached_or_compiled(names, keys, build)))
+
+
 @functools.lru_cache(maxsize=16)
-def get_ocp(N: int, interior: int = 2, solver: str = "ipopt", options: tuple = ()) -> TrayOCP:
+def get_ocp(N: int, interior: int = 2, solver: str = "ipopt", options: tuple = (), derivatives: str = "sx") -> TrayOCP:
     """The NLP for this shape, built once per process and reused across solves (``options``:
-    extra solver options as a tuple of (key, value) pairs)."""
-    return TrayOCP(N, interior, solver, options)
+    extra solver options as a tuple of (key, value) pairs; ``derivatives``: "sx" CasADi's
+    evaluation, "compiled" the stage functions as compiled C, compiled into the cache first if
+    needed, "cached" those if the cache has them, else CasADi's, :data:`COMPILED_TRAY_FUNCTIONS`;
+    the same values either way, so the same plan)."""
+    return TrayOCP(N, interior, solver, options, derivatives)

@@ -62,8 +62,9 @@ import numpy as np
 
 from .. import options
 from ..check import check_samples, excess_ratios
+from ..compiled import CompileError
 from ..deadline import FORK_AVAILABLE, ForkedCall, usable_cores
-from ..errors import Infeasible, SolverFailed
+from ..errors import Infeasible, InvalidInput, SolverFailed
 from ..model import Task
 from ..ocp import ACCEPTABLE_STATUS, ATTEMPTS, NX, MotionScales, get_ocp
 from ..piecewise import JerkSegments
@@ -266,7 +267,7 @@ def _vertical_line(task, scurve_plan, ocp, solver):
     info = {
         "solver": solver, "return_status": "exact (vertical line)", "optimal": True, "iterations": 0,
         "rounds": [], "starts": 0, "n_variables": ocp.n_variables, "n_constraints": ocp.ng,
-        "mesh_intervals": ocp.K, "build_time": ocp.build_time, "nlp_residuals": {},
+        "mesh_intervals": ocp.K, "build_time": ocp.build_time, "derivatives": ocp.derivatives, "nlp_residuals": {},
         "planning_margin": task.margin, "warm_start": "none", "warm_start_duration": None,
         "tilt": False, "roll": False, "max_roll_deg": 0.0,
         "note": "vertical line: tilting cannot help; the optimum is the exact level-tray S-curve",
@@ -441,6 +442,7 @@ def plan_optimal(
     steep_cold_start: bool = True,
     level_start: bool = True,
     speculate: bool = False,
+    compile: bool | None = None,
 ):
     """The time-optimal plan on the mesh of N intervals per phase (see the module docstring).
 
@@ -457,7 +459,11 @@ def plan_optimal(
     which are guesses only). ``speculate``: solve the tilted S-curve start, should there be one
     after the paper start, in a forked child at the same time as the paper start
     (:func:`speculative_start`); the same plan, sooner where it is needed (the robot's
-    warm-start re-plans)."""
+    warm-start re-plans). ``compile``: True: the NLP's stage functions as compiled C
+    (:data:`toptray.ocp.COMPILED_TRAY_FUNCTIONS`; compiled into the cache on first use, about
+    2.5 s); None (default): the compiled code if its libraries are in the cache, else CasADi's
+    evaluation; False: CasADi's only. The same values bit for bit either way, so the same plan;
+    ``info["derivatives"]`` says which ("compiled" or "sx")."""
     options.choice("solver", solver, ("ipopt", "fatrop"))
     options.choice("warm start", warm_start, ("paper", "scurve", "cold"))
     N, interior = options.integer("mesh size N", N, 2), options.integer("interior points", interior, 0)
@@ -467,9 +473,10 @@ def plan_optimal(
     tilt, roll, refine = (options.flag(n, v) for n, v in (("tilt", tilt), ("roll", roll), ("refine", refine)))
     steep_cold_start = options.flag("steep cold start", steep_cold_start)
     level_start, speculate = options.flag("level start", level_start), options.flag("speculate", speculate)
+    derivatives = "cached" if compile is None else ("compiled" if options.flag("compile", compile) else "sx")
     t0 = time.monotonic()
     traj, info, slower = _plan_on_mesh(task, N, interior, solver, warm_start, tilt, roll, max_rounds, time_limit,
-                                       iteration_budget, steep_cold_start, level_start, speculate)
+                                       iteration_budget, steep_cold_start, level_start, speculate, derivatives)
     for r in info["rounds"]:
         r["N"] = N
     time_left, iterations_left = time_limit - (time.monotonic() - t0), iteration_budget - info["iterations"]
@@ -478,7 +485,7 @@ def plan_optimal(
     try:
         fine_traj, fine, fine_slower = _plan_on_mesh(task, 2 * N, interior, solver, warm_start, tilt, roll, max_rounds,
                                                      time_left, iterations_left, steep_cold_start, level_start,
-                                                     speculate)
+                                                     speculate, derivatives)
     except Infeasible:
         fine_traj, fine, fine_slower = None, None, True
     if fine is not None:
@@ -506,11 +513,14 @@ def plan_optimal(
 
 def _plan_on_mesh(task: Task, N: int, interior: int, solver: str, warm_start: str, tilt: bool, roll: bool,
                   max_rounds: int, time_limit: float, iteration_budget: int, steep_cold_start: bool = True,
-                  level_start: bool = True, speculate: bool = False):
+                  level_start: bool = True, speculate: bool = False, derivatives: str = "cached"):
     """:func:`plan_optimal` on one mesh (its options checked there): (trajectory, info, slower
     than the analytic bar)."""
     budget = Budget(time_limit, iteration_budget)
-    ocp = get_ocp(N, interior, solver)
+    try:
+        ocp = get_ocp(N, interior, solver, (), derivatives)
+    except CompileError as exc:
+        raise InvalidInput(f"compiling the tray-level NLP's stage functions needs a working C compiler: {exc}") from exc
     scurve_plan = plan_scurve(task)
     if task.horizontal_direction is None:
         return (*_vertical_line(task, scurve_plan, ocp, solver), False)
@@ -620,6 +630,7 @@ def _plan_on_mesh(task: Task, N: int, interior: int, solver: str, warm_start: st
         "n_constraints": ocp.ng,
         "mesh_intervals": ocp.K,
         "build_time": ocp.build_time,
+        "derivatives": ocp.derivatives,
         "nlp_residuals": sol.residuals if sol is not None else {},
         "planning_margin": margin,
         "warm_start": warm_start if warm_start == "cold" else ref_name,

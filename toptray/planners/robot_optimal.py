@@ -307,7 +307,7 @@ def joint_ratios(robot, durations, Q, DQ, DDQ, jerk) -> dict:
 
 
 def _reference_for_robot(rob, task, q0, tray_traj, N, n_cruise, interior, solver, warm_start, tilt, budget: Budget,
-                         rounds: int = 3):
+                         rounds: int = 3, compile: bool | None = None):
     """Warm start of the robot NLP: the tray-level optimum, re-planned with Cartesian limits
     scaled down by the joint limits' excess along it (velocity limits by the joint-velocity
     excess, acceleration by the acceleration/torque excess, jerk by the jerk/torque-rate
@@ -334,7 +334,7 @@ def _reference_for_robot(rob, task, q0, tray_traj, N, n_cruise, interior, solver
             tray_traj, _ = plan_optimal(task.replace(limits=lim), N=N, interior=interior, solver=solver,
                                         warm_start=warm_start, tilt=tilt, refine=False, time_limit=_tray_time_limit(budget),
                                         steep_cold_start=STEEP_COLD_START, level_start=REPLAN_LEVEL_START,
-                                        speculate=SPECULATE_REPLANS)
+                                        speculate=SPECULATE_REPLANS, compile=compile)
         except Infeasible:
             break
     return best
@@ -403,13 +403,16 @@ def stretch_for(ex: dict) -> float | None:
 LAST_RESORT = ("monotone",)
 
 
-def _start_guess(ocp, rob, task, q0, N, n_cruise, interior, solver, start, tilt, budget: Budget) -> dict:
+def _start_guess(ocp, rob, task, q0, N, n_cruise, interior, solver, start, tilt, budget: Budget,
+                 compile: bool | None = None) -> dict:
     """The robot NLP's guess from one start: the tray-level optimum from the analytic plan
     ``start`` on the robot's mesh (not refined), made robot-aware by
     :func:`_reference_for_robot`, as a stage-wise vector with its time unit and ramp bound."""
     tray_traj, tray_info = plan_optimal(task, N=N, interior=interior, solver=solver, warm_start=start, tilt=tilt,
-                                        refine=False, time_limit=_tray_time_limit(budget), steep_cold_start=STEEP_COLD_START)
-    guess = _reference_for_robot(rob, task, q0, tray_traj, N, n_cruise, interior, solver, start, tilt, budget)
+                                        refine=False, time_limit=_tray_time_limit(budget), steep_cold_start=STEEP_COLD_START,
+                                        compile=compile)
+    guess = _reference_for_robot(rob, task, q0, tray_traj, N, n_cruise, interior, solver, start, tilt, budget,
+                                 compile=compile)
     durations, layout_ok, (Q, DQ, DDQ, jerk), guess_limits = guess
     X0 = np.column_stack([Q, DQ, DDQ, np.append(durations, durations[-1])])
     U0 = np.column_stack([jerk, np.append(np.diff(durations), 0.0)])
@@ -518,7 +521,9 @@ def plan_robot(task: Task, *, robot="panda", start_q=None, tray_offset: float = 
     compiled on the first plan of a shape, then loaded from the cache); None (default): the
     compiled code if its libraries are in the cache, else CasADi's evaluation of the stage
     functions (the same values bit for bit, so the same plan; ``info["derivatives"]`` says
-    which); False: CasADi's evaluation only.
+    which); False: CasADi's evaluation only. The tray-level plans of the warm start are made
+    with the same ``compile`` (:func:`~toptray.planners.optimal.plan_optimal`;
+    ``info["tray_level_derivatives"]``).
     ``time_limit`` [s]: the wall-clock budget of the whole plan (step 6), None for none.
     Returns (JointTrajectory, info); ``info["start"]`` is the actual start point of R."""
     if robot != "panda":
@@ -567,7 +572,8 @@ def plan_robot(task: Task, *, robot="panda", start_q=None, tray_offset: float = 
             if out is not None and budget.out_of_time:
                 break
             if start not in guesses:
-                guesses[start] = _start_guess(ocp, rob, task, q0, N, n_cruise, interior, solver, start, tilt, budget)
+                guesses[start] = _start_guess(ocp, rob, task, q0, N, n_cruise, interior, solver, start, tilt, budget,
+                                              compile)
             g = guesses[start]
             if budget.out_of_time:  # (the tray-level plans of the guess took the rest)
                 break
@@ -617,6 +623,7 @@ def plan_robot(task: Task, *, robot="panda", start_q=None, tray_offset: float = 
         "tray_offset": tray_offset,
         "tray_level_duration": tray_traj.duration,
         "tray_level_status": tray_info.get("return_status"),
+        "tray_level_derivatives": tray_info.get("derivatives"),
         "planning_margin": margin,
         "torque_scale": torque_scale,
         "torque_rate_scale": rate_scale,
