@@ -39,7 +39,7 @@ def main(argv=None) -> int:
         rows.append(("ipopt warm, compiled", dict(compile=True)))
     except CompileError as exc:
         print(f"(no compiled row: {exc})")
-    rows.append(("fatrop warm (paper)", dict(solver="fatrop")))
+    rows.append(("fatrop warm (paper)", dict(solver="fatrop", compile=False)))
 
     print(f"1. solve time, paper experiment, N = 15 (median of {reps})")
     cold = None

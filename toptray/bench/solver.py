@@ -84,7 +84,9 @@ def run_solver(out: str, quick: bool) -> str:
             res, t_nlp, t_plan = timed_plans(task, repeats, robot="panda", compile=False)
         else:
             get_ocp(case["N"], 2, case["solver"])  # build outside the timing
-            opts = {"N": case["N"], "solver": case["solver"], "warm_start": case["start"], "refine": False}
+            # CasADi's evaluation of the NLP (compile=False), as the robot rows, whatever the cache holds
+            opts = {"N": case["N"], "solver": case["solver"], "warm_start": case["start"], "refine": False,
+                    "compile": False}
             res, t_nlp, t_plan = timed_plans(task, repeats, **opts)
         if case["level"] == "tray" and case["solver"] == "ipopt" and case["start"] == "cold":
             cold[(fmt(case["N"]), run_id)] = t_nlp

@@ -518,7 +518,8 @@ def _plan_on_mesh(task: Task, N: int, interior: int, solver: str, warm_start: st
     than the analytic bar)."""
     budget = Budget(time_limit, iteration_budget)
     try:
-        ocp = get_ocp(N, interior, solver, (), derivatives)
+        # (fatrop evaluates the SX NLP whatever is asked: one NLP per shape)
+        ocp = get_ocp(N, interior, solver, (), derivatives if solver == "ipopt" else "sx")
     except CompileError as exc:
         raise InvalidInput(f"compiling the tray-level NLP's stage functions needs a working C compiler: {exc}") from exc
     scurve_plan = plan_scurve(task)
