@@ -2,7 +2,9 @@
 
 Used by the robot NLP (below) and, with ``compile``, by the tray-level NLP
 (:data:`toptray.ocp.COMPILED_TRAY_FUNCTIONS`: four small stage functions, compiled in about
-2.5 s, 15 % off its NLP time). The robot NLP's stage Hessian and stage Jacobian (:mod:`toptray.robot.ocp`) are large SX
+2.5 s, 10-15 % off its NLP time).
+
+The robot NLP's stage Hessian and stage Jacobian (:mod:`toptray.robot.ocp`) are large SX
 graphs (~430k and ~120k instructions for the Panda) that IPOPT evaluates for every stage at
 every iteration. Compiled with ``cc -O1`` they run 3x and 6x faster than CasADi's virtual
 machine (measured on the paper's experiment; with them the stage functions of the constraint
