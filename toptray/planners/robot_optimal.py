@@ -51,9 +51,9 @@ import numpy as np
 
 from .. import options
 from ..check import check_samples, excess_ratios
+from ..compiled import CompileError
 from ..errors import Infeasible, InvalidInput, SolverFailed
 from ..model import Task
-from ..compiled import CompileError
 from ..robot.ik import joint_limit_margin, solve_ik, solve_ik_pose, tray_pose
 from ..robot.ocp import NJ, ROBOT_ATTEMPTS, get_robot_ocp
 from ..robot.panda import DEFAULT_TRAY_OFFSET, load_panda, ready_configuration
