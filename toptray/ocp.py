@@ -69,7 +69,7 @@ from .compiled import cached, cached_or_compiled, renamed
 from .deadline import DeadlineExceeded, IterationDeadline, call_with_deadline
 from .model import Cylinder, Task
 from .physics import contact_state
-from .stagewise import (derivation_key, final_derivatives, mapped, no_final_rows, stage_derivatives,
+from .stagewise import (derivation_key, final_derivatives, mapped_constraints, no_final_rows, stage_derivatives,
                         stagewise_hessian, stagewise_jacobian)
 
 NX = 9  # motion states: (s, s', s''), (phi, phi', phi''), (psi, psi', psi'')
@@ -482,14 +482,10 @@ class TrayOCP:
             # (the same values bit for bit: tests/test_compiled_tray.py)
             stride = NXS + NUS
             wv, Pv = ca.MX.sym("w", self.nw), ca.MX.sym("p", NP)
-            Z = ca.reshape(wv[:K * stride], stride, K)
-            X, U = ca.horzcat(Z[:NXS, :], wv[K * stride:]), Z[NXS:, :]
-            Pm = ca.repmat(Pv, 1, K)
-            gaps = X[:, 1:] - mapped(lib["tray_stage_step"], K, 1)(X[:, :-1], U, Pm)
-            paths = mapped(lib["tray_stage_rows"], K, 1)(X[:, :-1], U, Pm)
+            G, _ = mapped_constraints(lib["tray_stage_step"], lib["tray_stage_rows"], wv, Pv, K)
             hs = ca.vertcat(*[wv[k * stride + NX] for k in range(K)])
             js = ca.vertcat(*[wv[k * stride + NXS + i] for k in range(K) for i in range(3)])
-            nlp = {"x": wv, "p": Pv, "f": ca.sum1(hs) + REG * ca.sumsqr(js), "g": ca.vec(ca.vertcat(gaps, paths))}
+            nlp = {"x": wv, "p": Pv, "f": ca.sum1(hs) + REG * ca.sumsqr(js), "g": G}
         self.ng = nlp["g"].shape[0]
         self._eq = np.array(eq)
         self._deadline = IterationDeadline(self.nw, self.ng, NP)

@@ -94,6 +94,21 @@ def mapped(fn: ca.Function, K: int, threads: int) -> ca.Function:
     return fn.map(K, "serial") if threads == 1 else fn.map(K, "thread", threads)
 
 
+def mapped_constraints(step: ca.Function, stage_path: ca.Function, w: ca.MX, P: ca.MX, K: int, threads: int = 1):
+    """The constraints of the K-stage NLP in the stage-wise vector ``w`` = [x_0, u_0, ..., x_K]:
+    stage k's gap x_{k+1} - step(x_k, u_k, P) followed by its path rows stage_path(x_k, u_k, P),
+    for all k (column-major: [gap_0; path_0; gap_1; ...]), with both stage functions mapped
+    over the stages (:func:`mapped`); and the last state x_K. Returns (g, x_K)."""
+    nxs, nus = step.size1_in(0), step.size1_in(1)
+    stride = nxs + nus
+    Z = ca.reshape(w[:K * stride], stride, K)
+    X, U = ca.horzcat(Z[:nxs, :], w[K * stride:]), Z[nxs:, :]
+    Pm = ca.repmat(P, 1, K)
+    gaps = X[:, 1:] - mapped(step, K, threads)(X[:, :-1], U, Pm)
+    paths = mapped(stage_path, K, threads)(X[:, :-1], U, Pm)
+    return ca.vec(ca.vertcat(gaps, paths)), X[:, K]
+
+
 def _stage_sizes(d: dict) -> tuple[int, int, int, int, int]:
     """(state, input, parameter, path rows, final rows) sizes of :func:`stage_derivatives`."""
     h = d["stage_hess"][0] if isinstance(d["stage_hess"], tuple) else d["stage_hess"]

@@ -65,8 +65,8 @@ from ..deadline import IterationDeadline
 from ..model import Cylinder
 from ..ocp import NO_PARAMETER_MULTIPLIERS, ROBUST_OPTIONS, WARM_START_OPTIONS, converged, scaled_solve, solver_variant
 from ..physics import contact_state
-from ..stagewise import (derivation_key, final_derivatives, mapped, stage_derivatives, stage_part_derivatives,
-                         stagewise_hessian, stagewise_jacobian)
+from ..stagewise import (derivation_key, final_derivatives, mapped_constraints, stage_derivatives,
+                         stage_part_derivatives, stagewise_hessian, stagewise_jacobian)
 from .casadi_dynamics import robot_functions
 
 #: IPOPT's iteration cap of a tightening round's primal-dual warm start: the converged ones took
@@ -301,14 +301,8 @@ class RobotOCP:
             G = ca.vertcat(*g)
             XK = Xs[K]
         else:
-            X = ca.horzcat(*[wv[xi[k]] for k in range(K + 1)])
-            U = ca.horzcat(*[wv[ui[k]] for k in range(K)])
-            Pm = ca.repmat(P, 1, K)
             step_fn, path_fn = (step, stage_path) if lib is None else (lib["stage_step"], lib["stage_rows"])
-            gaps = X[:, 1:] - mapped(step_fn, K, threads)(X[:, :-1], U, Pm)
-            paths = mapped(path_fn, K, threads)(X[:, :-1], U, Pm)
-            G = ca.vec(ca.vertcat(gaps, paths))  # column-major: [gap_0; path_0; gap_1; ...]
-            XK = X[:, K]
+            G, XK = mapped_constraints(step_fn, path_fn, wv, P, K, threads)
         G = ca.vertcat(G, final(XK, P))
         eq += [True] * 5
         hs = wv[xi[:K, -1]]
