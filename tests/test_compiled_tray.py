@@ -80,10 +80,10 @@ def test_cli_compile_reaches_the_tray_nlp(monkeypatch, capsys, fresh_ocps):
     """toptray plan --compile builds the tray-level NLP with derivatives "compiled". The compiler
     is replaced by a spy that returns the functions unchanged (the compiled values are tested
     above), so this checks the wiring, and that nothing is written to the cache."""
-    import toptray.ocp as tray_ocp
+    from toptray import compiled
 
     calls = []
-    monkeypatch.setattr(tray_ocp, "cached_or_compiled", lambda names, keys, build: calls.append(list(names)) or build())
+    monkeypatch.setattr(compiled, "cached_or_compiled", lambda names, keys, build: calls.append(list(names)) or build())
     code, out, err = run(["plan", "--compile", "--json"], capsys)
     assert code == 0, err
     obj = json.loads(out)

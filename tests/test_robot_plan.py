@@ -525,10 +525,15 @@ def test_cli_compile_flag_reaches_the_robot_nlp(monkeypatch, capsys):
     wiring and that the plan still passes both checks."""
     import toptray.ocp as tray_ocp
     import toptray.robot.ocp as robot_ocp
+    from toptray import compiled
 
     calls, tray_calls = [], []
-    monkeypatch.setattr(robot_ocp, "cached_or_compiled", lambda names, keys, build: calls.append(list(names)) or build())
-    monkeypatch.setattr(tray_ocp, "cached_or_compiled", lambda names, keys, build: tray_calls.append(list(names)) or build())
+
+    def spy(names, keys, build):  # (the tray-level NLP's names, else the robot's)
+        (tray_calls if list(names) == list(tray_ocp.COMPILED_TRAY_FUNCTIONS) else calls).append(list(names))
+        return build()
+
+    monkeypatch.setattr(compiled, "cached_or_compiled", spy)
     robot_ocp.get_robot_ocp.cache_clear()
     tray_ocp.get_ocp.cache_clear()
     try:

@@ -153,6 +153,18 @@ def cached_or_compiled(names: list[str], keys: list[bytes], build) -> list[ca.Fu
     return [ca.external(name, str(lib)) for name, lib in zip(names, libraries)]
 
 
+def stage_library(names: list[str], key: bytes, derivatives: str, build) -> dict | None:
+    """The functions ``names`` (all determined by ``key``) as compiled code, by name, for an NLP's
+    ``derivatives`` setting: "compiled" loads them, compiling them into the cache first if needed
+    (:func:`cached_or_compiled`); "cached" loads them only if all are cached (:func:`cached`),
+    else None; anything else: None (CasADi's evaluation). Raises :class:`CompileError`."""
+    if derivatives not in ("compiled", "cached"):
+        return None
+    keys = [key] * len(names)
+    found = cached(names, keys) if derivatives == "cached" else cached_or_compiled(names, keys, build)
+    return None if found is None else dict(zip(names, found))
+
+
 def _start(cc: str, flags: list, src: Path, out: Path) -> subprocess.Popen:
     """The compiler process building ``out`` from ``src``; :class:`CompileError` if ``cc``
     cannot be started."""

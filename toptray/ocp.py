@@ -65,7 +65,7 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-from .compiled import cached, cached_or_compiled, renamed
+from .compiled import renamed, stage_library
 from .deadline import DeadlineExceeded, IterationDeadline, call_with_deadline
 from .model import Cylinder, Task
 from .physics import contact_state
@@ -771,20 +771,14 @@ def _compiled_stage_functions(step, stage_path, derivatives: str) -> dict | None
     name: with ``derivatives`` "compiled" compiled into the cache first if needed, with "cached"
     only if all are cached, else (and with "sx") None. Raises
     :class:`~toptray.compiled.CompileError` for "compiled" without a working compiler."""
-    if derivatives == "sx":
-        return None
     names = list(COMPILED_TRAY_FUNCTIONS)
-    keys = [derivation_key(step, stage_path, REG)] * len(names)
-    if derivatives == "cached":
-        found = cached(names, keys)
-        return None if found is None else dict(zip(names, found))
 
     def build():
         d = stage_derivatives(step, stage_path, no_final_rows(NXS, NP), REG)
         return [renamed(d["stage_hess"], names[0]), renamed(d["stage_jac"], names[1]), renamed(step, names[2]),
                 renamed(stage_path, names[3])]
 
-    return dict(zip(names, cached_or_compiled(names, keys, build)))
+    return stage_library(names, derivation_key(step, stage_path, REG), derivatives, build)
 
 
 @functools.lru_cache(maxsize=16)

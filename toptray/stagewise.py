@@ -159,10 +159,10 @@ def no_final_rows(nxs: int, npar: int) -> ca.Function:
 
 
 def derivation_key(step, stage_path, reg: float, parts: dict | None = None) -> bytes:
-    """What determines :func:`stage_part_derivatives`' functions (and of the stage functions themselves): the serialized stage functions
-    (6 ms; the derived Hessian's serialization takes 0.4 s), ``reg``, the code deriving them and
-    CasADi's version (with :func:`~toptray.compiled.library_name`), the cache key of
-    their compiled libraries."""
+    """What determines the stage functions and :func:`stage_part_derivatives`' functions of them:
+    the serialized stage functions (6 ms; the derived Hessian's serialization takes 0.4 s),
+    ``reg``, the Hessian's parts and the code deriving them; with CasADi's version
+    (:func:`~toptray.compiled.library_name`) the cache key of their compiled libraries."""
     try:
         code = inspect.getsource(stage_part_derivatives).encode()
     except (OSError, TypeError):  # no source shipped: the compiled code object (with line numbers)

@@ -60,7 +60,7 @@ import time
 import casadi as ca
 import numpy as np
 
-from ..compiled import cached, cached_or_compiled, renamed
+from ..compiled import renamed, stage_library
 from ..deadline import IterationDeadline
 from ..model import Cylinder
 from ..ocp import NO_PARAMETER_MULTIPLIERS, ROBUST_OPTIONS, WARM_START_OPTIONS, converged, scaled_solve, solver_variant
@@ -352,20 +352,14 @@ class RobotOCP:
         into the cache first with derivatives "compiled", loaded only if all are cached with
         "cached", else None. Their stage Hessian and Jacobian are derived (0.3 s) only if they
         have to be compiled."""
-        if self.derivatives not in ("compiled", "cached"):
-            return None
         parts = self.hessian_parts
-        names = list(compiled_function_names(self.interior))
-        keys = [derivation_key(step, stage_path, REG_ROBOT, parts)] * len(names)
-        if self.derivatives == "cached":
-            found = cached(names, keys)
-            return None if found is None else dict(zip(names, found))
 
         def build():
             d = stage_part_derivatives(step, stage_path, REG_ROBOT, parts)
             return [*d["stage_hess"], d["stage_jac"], renamed(step, "stage_step"), renamed(stage_path, "stage_rows")]
 
-        return dict(zip(names, cached_or_compiled(names, keys, build)))
+        return stage_library(list(compiled_function_names(self.interior)),
+                             derivation_key(step, stage_path, REG_ROBOT, parts), self.derivatives, build)
 
     @property
     def warm_solver(self):
