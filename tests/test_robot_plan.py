@@ -39,6 +39,11 @@ def test_paper_experiment_robot_plan_passes_both_checks_and_is_not_faster(tmp_pa
 
     # a time stretch that replaced a tightening round is small and said (1.0 where none did)
     assert 1.0 <= info["time_scale"] <= 1.0 + STRETCH_MAX
+    # the NLP's residuals per constraint, as for tray-level plans: within IPOPT's constr_viol_tol
+    # (1e-9) and its relaxation of the bounds (bound_relax_factor 1e-8, bounds of order 1)
+    res = info["nlp_residuals"]
+    assert {"dynamics_scaled", "tipping", "torque", "torque_rate", "joint_velocity", "end_position"} <= res.keys()
+    assert max(res.values()) <= 1e-8, res
     # the robot's own limits hold on the 1 kHz samples (finite differences of q: 1 % / 5 %)
     for k in ("velocity", "acceleration", "torque"):
         assert m[f"max_joint_{k}_ratio_all"] <= 1.01
@@ -711,3 +716,63 @@ def test_a_collapsed_tray_level_interval_gives_the_robot_equal_intervals():
     h[N + 1] = 1e-5  # the ramp at the end of the acceleration phase collapsed
     mesh, layout = _robot_mesh(tray_plan(h), N, n_cruise)
     assert not layout and np.allclose(mesh, h.sum() / (2 * N + 4 + n_cruise))
+
+
+def test_the_robot_nlp_residuals_are_reported_per_row_name_against_numeric_pinocchio():
+    """``RobotOCP.residuals`` names each row group as the NLP lays it out: at a seeded random
+    point, the rows called "torque" are the node torques of numeric ``pinocchio.rnea`` with the
+    payload over the torque limits, "joint_position" and "joint_velocity" the interior points'
+    q and q'/v_max of the cubic step (numpy), and each group's residual is the largest excess
+    over its bounds computed here from those values. Tolerance 1e-9: the transcription matches
+    numeric Pinocchio to 1e-10 (tests/test_robot_model.py); the positions are exact polynomials."""
+    import casadi as ca
+    import pinocchio as pin
+
+    from toptray.model import Cylinder, Limits, Task
+    from toptray.robot.ocp import NJ, get_robot_ocp
+    from toptray.robot.panda import load_panda
+
+    ocp = get_robot_ocp(0.05, 6, 2, 4, "ipopt")
+    body = Cylinder(0.008, 0.2)
+    robot, lim = load_panda(body, 0.05), ocp.robot.limits
+    rng = np.random.default_rng(7)
+    K, h = ocp.K, 0.05
+    X = np.zeros((K + 1, 3 * NJ + 1))
+    X[:, :NJ] = rng.uniform(lim.position_min, lim.position_max, (K + 1, NJ))
+    X[:, NJ:2 * NJ] = rng.uniform(-1.2, 1.2, (K + 1, NJ)) * lim.velocity
+    X[:, 2 * NJ:3 * NJ] = rng.uniform(-4.0, 4.0, (K + 1, NJ)) * lim.acceleration
+    X[:, -1] = h
+    U = np.zeros((K, NJ + 1))
+    U[:, :NJ] = rng.uniform(-0.5, 0.5, (K, NJ)) * lim.jerk
+    task = Task(np.array([0.3, 0.0, 0.1]), body, Limits())
+    params = ocp.params(task, np.array([0.3, 0.0, 0.4]), 0.0, task.limits, 1.0, h)
+    w = ocp.pack(X, U) / ocp.scale_vector(h)
+    g = np.array(ca.Function("g", [ocp._nlp["x"], ocp._nlp["p"]], [ocp._nlp["g"]])(w, params)).ravel()
+    lbg, ubg = ocp.constraint_bounds(np.zeros(3))
+
+    data = robot.model.createData()
+    names = ocp.row_names
+    torque = g[names == "torque"].reshape(K, NJ)
+    position = g[names == "joint_position"].reshape(K, ocp.interior, NJ)
+    velocity = g[names == "joint_velocity"].reshape(K, ocp.interior, NJ)
+    for k in range(K):
+        q, dq, ddq, j = X[k, :NJ], X[k, NJ:2 * NJ], X[k, 2 * NJ:3 * NJ], U[k, :NJ]
+        tau = pin.rnea(robot.model, data, q, dq, ddq)
+        np.testing.assert_allclose(torque[k], tau / lim.torque, rtol=1e-9, atol=1e-9)
+        for i in range(ocp.interior):
+            t = h * (i + 1) / (ocp.interior + 1)
+            np.testing.assert_allclose(position[k, i], q + dq * t + ddq * t**2 / 2 + j * t**3 / 6, rtol=1e-12, atol=1e-12)
+            np.testing.assert_allclose(velocity[k, i], (dq + ddq * t + j * t**2 / 2) / lim.velocity, rtol=1e-12, atol=1e-12)
+
+    res = ocp.residuals(g, lbg, ubg)
+    assert set(res) == set(names) and "dynamics_scaled" in res and "tipping" in res
+    # the residuals of those groups from the values above and their bounds (|tau| <= tau_max,
+    # the position range, |q'| <= v_max), with the rows' own bounds checked to be those
+    assert np.all(lbg[names == "torque"] == -1.0) and np.all(ubg[names == "torque"] == 1.0)
+    assert res["torque"] == pytest.approx(max(0.0, np.max(np.abs(torque)) - 1.0), abs=1e-9)
+    over = np.maximum(np.maximum(lim.position_min - position, position - lim.position_max), 0.0)
+    assert res["joint_position"] == pytest.approx(np.max(over), abs=1e-12)
+    assert res["joint_velocity"] == pytest.approx(max(0.0, np.max(np.abs(velocity)) - 1.0), abs=1e-12)
+    # accelerations up to 4 times their limits: the torques and velocities exceed theirs somewhere,
+    # so a residual taken over the wrong rows would differ
+    assert res["torque"] > 0.1 and res["joint_velocity"] > 0.01

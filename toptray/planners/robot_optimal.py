@@ -630,6 +630,7 @@ def plan_robot(task: Task, *, robot="panda", start_q=None, tray_offset: float = 
         "velocity_scale": velocity_scale,
         "position_margin": pos_margin.tolist(),
         "dynamics_residual": sol["dynamics_residual"] if sol is not None else None,
+        "nlp_residuals": sol.get("residuals", {}) if sol is not None else {},
         "warm_start_limits": {k: getattr(guess_limits, k) for k in ("velocity", "acceleration", "jerk", "angular_velocity",
                                                                    "angular_acceleration", "angular_jerk")},
         "time_limit": time_limit,

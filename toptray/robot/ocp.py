@@ -122,6 +122,13 @@ NCOMMON = NINNER - 2 * NJ
 NPOINT = NCOMMON + NJ
 #: rate rows of a node: linear jerk, angular jerk, torque rates
 NRATES = 2 + NJ
+#: names of the rows of an interior point and of a node, in their order in a stage's path rows
+#: (as in the tray-level NLP, :data:`toptray.ocp.PATH_NAMES`, where the two have the same row):
+#: the residuals of a solve are reported per name (:meth:`RobotOCP.residuals`)
+COMMON_ROW_NAMES = ("line", "line", "lift", "tipping", "sliding", "torsion", "speed", "acceleration",
+                    "angular_velocity", "angular_acceleration")
+INNER_ROW_NAMES = COMMON_ROW_NAMES + ("joint_position",) * NJ + ("joint_velocity",) * NJ
+NODE_ROW_NAMES = COMMON_ROW_NAMES + ("torque",) * NJ + ("jerk", "angular_jerk") + ("torque_rate",) * NJ
 #: R is held on the line by equalities at the nodes and within this band [m] at the interior
 #: points: equalities there would be linearly dependent to first order wherever the motion
 #: starts or ends at rest (q - q_k ~ j t^3 / 6 makes both points give e.J j = 0) and nearly so on
@@ -273,6 +280,7 @@ class RobotOCP:
             pts.append(inner(qi, vi, ai, P))
         stage_path = ca.Function("stage_path", [xs, us, P], [ca.vertcat(*pts)])
         self.n_path = NPOINT + NRATES + NINNER * interior
+        assert len(INNER_ROW_NAMES) == NINNER and len(NODE_ROW_NAMES) == NPOINT + NRATES
 
         # The compiled stage functions (derivatives "compiled", or "cached" if they are in the
         # cache): None where CasADi evaluates them
@@ -345,6 +353,9 @@ class RobotOCP:
         self._ui = np.array([k * stride + NXS + np.arange(NUS) for k in range(K)])
         rows = NXS + self.n_path
         self._gap_rows = np.concatenate([k * rows + np.arange(NXS) for k in range(K)])
+        stage_names = ("dynamics_scaled",) * NXS + NODE_ROW_NAMES + INNER_ROW_NAMES * interior
+        self.row_names = np.array(stage_names * K + ("end_position",) * 3 + ("end_level",) * 2)
+        assert self.row_names.size == self.ng
         self.build_time = time.perf_counter() - t0
 
     def _compiled_stage_functions(self, step, stage_path) -> dict | None:
@@ -454,6 +465,18 @@ class RobotOCP:
                                               ROBOT_ATTEMPTS[attempt])
         return solvers[attempt]
 
+    def residuals(self, g, lbg, ubg) -> dict:
+        """The largest violation max(lbg - g, g - ubg, 0) of the constraint rows ``g`` of a
+        solve, per row name (:data:`NODE_ROW_NAMES`, :data:`INNER_ROW_NAMES`; the gaps
+        "dynamics_scaled", the final rows "end_position" [m] and "end_level"), in the units of the
+        rows: the scaled states' for the gaps, metres for the line and the end point, radians for
+        the joint positions, the dimensionless forms of the contact conditions and of the limits
+        (1 - |v|^2 / v_max^2, tau / tau_max, ...) elsewhere. NaN where g is not finite."""
+        g = np.asarray(g, dtype=float)
+        excess = np.maximum(np.maximum(lbg - g, g - ubg), 0.0)
+        excess[~np.isfinite(g)] = np.nan
+        return {str(name): float(np.max(excess[self.row_names == name])) for name in dict.fromkeys(self.row_names)}
+
     def solve(self, params, lbx, ubx, end_position, w0, lam=None, velocity_scale: float = 1.0,
               attempt: str = "kkt-error", position_margin=0.0, time_left: float = np.inf):
         """Solve from the physical guess w0, with the primal-dual warm start of
@@ -474,6 +497,7 @@ class RobotOCP:
             "status": str(stats.get("return_status", "unknown")), "iterations": int(stats.get("iter_count", -1)),
             "solve_time": wall, "lam": (lam_x, lam_g),
             "dynamics_residual": float(np.max(np.abs(gval[self._gap_rows]))),
+            "residuals": self.residuals(gval, lbg, ubg),
         }
 
 
