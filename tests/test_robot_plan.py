@@ -776,3 +776,49 @@ def test_the_robot_nlp_residuals_are_reported_per_row_name_against_numeric_pinoc
     # accelerations up to 4 times their limits: the torques and velocities exceed theirs somewhere,
     # so a residual taken over the wrong rows would differ
     assert res["torque"] > 0.1 and res["joint_velocity"] > 0.01
+
+
+def _tray_plans_with_one_off_the_line(monkeypatch, which: int, converged: bool):
+    """Make the ``which``-th tray-level plan of the robot's warm start (0: the first, 1: the
+    first re-plan) the plan of a line 1.4 times as long, labelled ``converged`` or not: an
+    iterate that leaves the line past its end, where the Panda cannot reach (the pose 0.61 m
+    along the paper's line is out of reach), as a re-plan cut short by the time limit gave."""
+    import toptray.planners.robot_optimal as robot_optimal
+
+    real, calls = robot_optimal.plan_optimal, []
+
+    def plan_optimal(task, **kw):
+        calls.append(task)
+        if len(calls) - 1 != which:
+            return real(task, **kw)
+        traj, info = real(task.replace(delta=task.delta * 1.4), **kw)
+        return traj, {**info, "converged": converged, "return_status": "User_Requested_Stop" if not converged else
+                      info["return_status"]}
+
+    monkeypatch.setattr(robot_optimal, "plan_optimal", plan_optimal)
+    return calls
+
+
+def test_an_unconverged_warm_start_replan_out_of_reach_keeps_the_last_guess(monkeypatch):
+    """A warm-start re-plan that did not converge and leaves the arm's reach says nothing of the
+    task: the plan goes on from the guess before it (the paper's line is reachable), where the
+    old code reported the task infeasible (seen with --time-limit 0.4-0.55 s)."""
+    calls = _tray_plans_with_one_off_the_line(monkeypatch, 1, converged=False)
+    res = plan(paper_task(), "optimal", robot="panda")
+    assert len(calls) == 2  # no re-plan after the one that left the line
+    assert res.status.value in ("optimal", "feasible") and res.check.passed, res.message
+
+
+def test_an_unconverged_first_tray_plan_out_of_reach_fails_the_robot_plan_without_calling_it_infeasible(monkeypatch):
+    _tray_plans_with_one_off_the_line(monkeypatch, 0, converged=False)
+    res = plan(paper_task(), "optimal", robot="panda", max_rounds=0)
+    assert res.status.value == "failed" and res.trajectory is None
+    assert "did not converge (User_Requested_Stop)" in res.message and "leaves the Panda's reach" in res.message
+
+
+def test_a_converged_tray_plan_out_of_reach_is_still_infeasible(monkeypatch):
+    """The other side of the two tests above: a converged tray-level plan lies on the line, so
+    an arm that cannot reach it there cannot carry out the task."""
+    _tray_plans_with_one_off_the_line(monkeypatch, 0, converged=True)
+    res = plan(paper_task(), "optimal", robot="panda", max_rounds=0)
+    assert res.status.value == "infeasible" and "inverse kinematics" in res.message

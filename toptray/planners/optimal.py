@@ -624,6 +624,9 @@ def _plan_on_mesh(task: Task, N: int, interior: int, solver: str, warm_start: st
         "solver": solver,
         "return_status": rounds[-1]["status"] if rounds else "not run",
         "optimal": bool(rounds and rounds[-1]["success"]),
+        # whether the solve of the returned plan converged (its round's success), whatever
+        # "optimal" says below of a converged plan slower than the analytic ones
+        "converged": bool(rounds and rounds[-1]["success"]),
         "iterations": sum(r["iterations"] for r in all_rounds),
         "rounds": all_rounds,
         "starts": len({(r["start"], r["tilt"]) for r in all_rounds}),

@@ -307,19 +307,38 @@ def joint_ratios(robot, durations, Q, DQ, DDQ, jerk) -> dict:
 
 
 def _reference_for_robot(rob, task, q0, tray_traj, N, n_cruise, interior, solver, warm_start, tilt, budget: Budget,
-                         rounds: int = 3, compile: bool | None = None):
+                         rounds: int = 3, compile: bool | None = None, tray_info: dict | None = None):
     """Warm start of the robot NLP: the tray-level optimum, re-planned with Cartesian limits
     scaled down by the joint limits' excess along it (velocity limits by the joint-velocity
     excess, acceleration by the acceleration/torque excess, jerk by the jerk/torque-rate
     excess), until the joint limits hold along it or ``rounds`` plans have been evaluated
     (``rounds`` - 1 re-plans, without the level-tray start: :data:`REPLAN_LEVEL_START`), none
     begun once ``budget`` is out of time; a start within the joint limits keeps IPOPT out of the
-    far infeasible region."""
+    far infeasible region.
+
+    A tray-level plan whose solve did not converge (``info["converged"]``; ``tray_info``: the
+    first plan's), such as a re-plan cut short by the time limit, can leave the line, and the
+    arm may not reach its iterate there: that says nothing of the task (the line is reachable,
+    :func:`reachability`), so the last guess is kept instead, or, for the first plan, the robot
+    plan fails (:class:`~toptray.errors.SolverFailed`), never ``infeasible``."""
     lim = task.limits
     best = None
+    converged = tray_info is None or tray_info.get("converged", True)
     for i in range(rounds):
         durations, layout_ok = _robot_mesh(tray_traj, N, n_cruise)
-        states = _warm_start(rob, tray_traj, durations, q0)
+        try:
+            states = _warm_start(rob, tray_traj, durations, q0)
+        except Infeasible as exc:
+            if converged:
+                raise
+            if best is not None:
+                break
+            status = (tray_info or {}).get("return_status")
+            what = ("the time limit cut short the tray-level plan of the warm start" if budget.out_of_time else
+                    "the tray-level plan of the warm start did not converge")
+            raise SolverFailed(f"{what} ({status}), and its iterate leaves the Panda's reach: {exc}",
+                               {"robot": "panda", "tray_level_status": status, "time_limit_reached": budget.out_of_time,
+                                "rounds": []}) from exc
         r = joint_ratios(rob, durations, *states)
         best = (durations, layout_ok, states, lim)
         if max(r.values()) <= 1.0 or i + 1 == rounds or budget.out_of_time:
@@ -331,12 +350,13 @@ def _reference_for_robot(rob, task, q0, tray_traj, N, n_cruise, interior, solver
                       acceleration=lim.acceleration / sa, angular_acceleration=lim.angular_acceleration / sa,
                       jerk=lim.jerk / sj, angular_jerk=lim.angular_jerk / sj)
         try:
-            tray_traj, _ = plan_optimal(task.replace(limits=lim), N=N, interior=interior, solver=solver,
+            tray_traj, replan_info = plan_optimal(task.replace(limits=lim), N=N, interior=interior, solver=solver,
                                         warm_start=warm_start, tilt=tilt, refine=False, time_limit=_tray_time_limit(budget),
                                         steep_cold_start=STEEP_COLD_START, level_start=REPLAN_LEVEL_START,
                                         speculate=SPECULATE_REPLANS, compile=compile)
         except Infeasible:
             break
+        converged = replan_info.get("converged", True)
     return best
 
 
@@ -412,7 +432,7 @@ def _start_guess(ocp, rob, task, q0, N, n_cruise, interior, solver, start, tilt,
                                         refine=False, time_limit=_tray_time_limit(budget), steep_cold_start=STEEP_COLD_START,
                                         compile=compile)
     guess = _reference_for_robot(rob, task, q0, tray_traj, N, n_cruise, interior, solver, start, tilt, budget,
-                                 compile=compile)
+                                 compile=compile, tray_info=tray_info)
     durations, layout_ok, (Q, DQ, DDQ, jerk), guess_limits = guess
     X0 = np.column_stack([Q, DQ, DDQ, np.append(durations, durations[-1])])
     U0 = np.column_stack([jerk, np.append(np.diff(durations), 0.0)])
