@@ -5,9 +5,9 @@
 1. Solve time of the paper's experiment (0.5 m at +22.5 deg, r = 8 mm): IPOPT warm-started from
    the paper plan, with CasADi's evaluation of the NLP and with its stage functions compiled
    (``compile=True``; the same iterates; skipped without a C compiler), IPOPT cold, fatrop warm;
-   medians over repeats, ratio against the cold IPOPT solve measured in the same run. "NLP" is
-   the solver's wall time summed over the tightening rounds; "plan" adds the warm-start plan,
-   the 1 kHz checks and the trajectory.
+   medians over repeats (the variants' plans made in turn), ratio against the cold IPOPT solve
+   measured in the same run. "NLP" is the solver's wall time summed over the tightening rounds;
+   "plan" adds the warm-start plan, the 1 kHz checks and the trajectory.
 2. T* against the mesh size N (intervals per acceleration/deceleration phase).
 3. The paper's figures: optimal at r = 4 mm against scurve at r = 3 mm (paper: 47.2 % for its
    planner), and optimal against scurve at r = 8 mm (paper: up to 25 %).
@@ -19,7 +19,7 @@ import argparse
 import sys
 
 from toptray import paper_task, plan
-from toptray.bench.solver import timed_plans
+from toptray.bench.solver import interleaved_plans
 from toptray.compiled import CompileError
 from toptray.ocp import get_ocp
 
@@ -44,8 +44,9 @@ def main(argv=None) -> int:
     print(f"1. solve time, paper experiment, N = 15 (median of {reps})")
     cold = None
     print(f"   {'variant':22s} {'NLP s':>8s} {'plan s':>8s} {'vs cold':>8s} {'iters':>6s} {'ms/it':>6s} {'vars':>5s}  T* [s]  status")
-    for name, opts in rows:
-        res, t_nlp, t_tot = timed_plans(task, reps, **opts)
+    timed = interleaved_plans(task, dict(rows), reps)  # (the variants in turn: a drift of the machine weighs on all)
+    for name, _ in rows:
+        res, t_nlp, t_tot = timed[name]
         cold = t_nlp if cold is None else cold
         its = res.info["iterations"]
         print(f"   {name:22s} {t_nlp:8.3f} {t_tot:8.3f} {t_nlp / cold:8.2f} {its:6d} {1e3 * t_nlp / max(its, 1):6.1f} "

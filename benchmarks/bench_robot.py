@@ -6,8 +6,9 @@
    r = 8 mm, from the ready configuration): median over repeats of the NLP time (all rounds)
    and of the whole plan (tray-level warm start, IK, NLP, 1 kHz checks), with the number of
    NLP variables and iterations; the tray-level optimum's time of the same run for the ratio;
-   once with the stage derivatives evaluated by CasADi (``compile=False``), once compiled
-   (``compile=True``; the first build compiles unless the cache has them), and their ratios.
+   with the stage derivatives evaluated by CasADi (``compile=False``) and compiled
+   (``compile=True``; the first build compiles unless the cache has them), the two variants'
+   plans made in turn, and their ratios.
 2. Four lines: robot T* next to the tray-level T* (same mesh size), how much slower, and the
    constraints that bind (1 kHz ratio to the limit >= 0.999).
 3. Cost of one call of the NLP's Hessian and Jacobian: assembled from per-stage functions
@@ -19,14 +20,13 @@
 from __future__ import annotations
 
 import argparse
-import statistics
 import sys
 import time
 
 import numpy as np
 
 from toptray import plan
-from toptray.bench.solver import median_time
+from toptray.bench.solver import interleaved_plans, median_time
 from toptray.check import binding_constraints
 from toptray.model import PAPER_DELTA, Cylinder, Task
 from toptray.planners.optimal import DEFAULT_INTERIOR
@@ -50,25 +50,23 @@ def main(argv=None) -> int:
     reps = 1 if args.quick else args.repeats
     task = Task(np.array(PAPER_DELTA), Cylinder(0.008, 0.2))
 
-    print(f"1. robot-level plan of the paper's experiment (median of {reps}; the NLP is built once first)")
-    res, medians = None, {}
+    print(f"1. robot-level plan of the paper's experiment (median of {reps}; the NLP is built once first; "
+          "the two variants' plans made in turn)")
+    builds = {}
     for compile_ in (False, True):
         t0 = time.perf_counter()
         plan(task, "optimal", robot="panda", max_rounds=0, compile=compile_)  # build the NLP (not timed)
-        build = time.perf_counter() - t0
-        nlp, total = [], []
-        for _ in range(reps):
-            t0 = time.perf_counter()
-            r = plan(task, "optimal", robot="panda", compile=compile_)
-            total.append(time.perf_counter() - t0)
-            nlp.append(r.info["solve_time_nlp"])
-        res = res or r
+        builds[compile_] = time.perf_counter() - t0
+    timed = interleaved_plans(task, {c: dict(robot="panda", compile=c) for c in (False, True)}, reps)
+    medians = {}
+    for compile_ in (False, True):
+        r, t_nlp, t_total = timed[compile_]
         i = r.info
-        medians[compile_] = (statistics.median(nlp), statistics.median(total))
-        print(f"   derivatives {i['derivatives']:9s}: NLP {statistics.median(nlp):.2f} s, whole plan {statistics.median(total):.2f} s "
+        medians[compile_] = (t_nlp, t_total)
+        print(f"   derivatives {i['derivatives']:9s}: NLP {t_nlp:.2f} s, whole plan {t_total:.2f} s "
               f"(target <= 2 s, stretch <= 0.5 s); {i['n_variables']} variables, {i['n_constraints']} constraints, "
-              f"{i['iterations']} iterations over {len(i['rounds'])} solves ({1e3 * statistics.median(nlp) / max(i['iterations'], 1):.0f} ms "
-              f"each); first plan incl. build {build:.0f} s")
+              f"{i['iterations']} iterations over {len(i['rounds'])} solves ({1e3 * t_nlp / max(i['iterations'], 1):.0f} ms "
+              f"each); first plan incl. build {builds[compile_]:.0f} s")
         print(f"   T* robot {r.duration:.4f} s, tray-level {i['tray_level_duration']:.4f} s; status {r.status.value}; "
               f"kinematics: {i['kinematics_backend']}")
     (nlp_vm, whole_vm), (nlp_c, whole_c) = medians[False], medians[True]

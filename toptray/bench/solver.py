@@ -47,15 +47,30 @@ def median_time(fn, repeats: int) -> float:
 
 def timed_plans(task, repeats: int, **opts):
     """(last result, median NLP time [s], median whole-plan time [s]) of ``repeats`` optimal plans."""
+    return interleaved_plans(task, {None: opts}, repeats)[None]
+
+
+def interleaved_plans(task, variants: dict, repeats: int) -> dict:
+    """{name: (last result, median NLP time [s], median whole-plan time [s])} of ``repeats``
+    optimal plans of ``task`` per variant (``variants``: name -> options of ``plan``), made in
+    turn, one plan of each variant after the other, so that a drift of the machine's speed
+    (up to a factor of 2 within a run on a shared 2-vCPU machine) weighs on every variant
+    alike and the ratios of the medians stay fair. The NLP time is the solver's wall time
+    summed over the plan's rounds."""
     from .. import plan
 
-    nlp, total, res = [], [], None
+    times = {name: ([], []) for name in variants}
+    last = {}
     for _ in range(repeats):
-        t0 = time.perf_counter()
-        res = plan(task, "optimal", **opts)
-        total.append(time.perf_counter() - t0)
-        nlp.append(sum(r["solve_time"] for r in res.info.get("rounds", [])) if res.info else float("nan"))
-    return res, statistics.median(nlp), statistics.median(total)
+        for name, opts in variants.items():
+            t0 = time.perf_counter()
+            res = plan(task, "optimal", **opts)
+            total = time.perf_counter() - t0
+            nlp = sum(r["solve_time"] for r in res.info.get("rounds", [])) if res.info else float("nan")
+            times[name][0].append(nlp)
+            times[name][1].append(total)
+            last[name] = res
+    return {name: (last[name], statistics.median(nlp), statistics.median(total)) for name, (nlp, total) in times.items()}
 
 
 def run_solver(out: str, quick: bool) -> str:
