@@ -237,6 +237,7 @@ def test_time_limit_stops_a_running_ipopt_solve_and_keeps_its_iterate(monkeypatc
     assert rounds[0]["iterations"] == DEADLINE_CHECK_STEP
     assert res.trajectory is not None and res.status in (Status.FAILED, Status.FEASIBLE)
     assert "30 s time limit ran out" in res.message and "while tightening" not in res.message
+    assert res.info["converged"] is False  # (what the robot's warm start reads of such a plan)
 
 
 def test_no_time_limit_is_none():

@@ -41,6 +41,7 @@ def test_paper_experiment_robot_plan_passes_both_checks_and_is_not_faster(tmp_pa
     assert 1.0 <= info["time_scale"] <= 1.0 + STRETCH_MAX
     # the NLP's residuals per constraint, as for tray-level plans: within IPOPT's constr_viol_tol
     # (1e-9) and its relaxation of the bounds (bound_relax_factor 1e-8, bounds of order 1)
+    assert info["converged"] is True
     res = info["nlp_residuals"]
     assert {"dynamics_scaled", "tipping", "torque", "torque_rate", "joint_velocity", "end_position"} <= res.keys()
     assert max(res.values()) <= 1e-8, res

@@ -265,7 +265,7 @@ def _vertical_line(task, scurve_plan, ocp, solver):
     in the tests); the NLP is not needed."""
     traj, sinfo = scurve_plan
     info = {
-        "solver": solver, "return_status": "exact (vertical line)", "optimal": True, "iterations": 0,
+        "solver": solver, "return_status": "exact (vertical line)", "optimal": True, "converged": True, "iterations": 0,
         "rounds": [], "starts": 0, "n_variables": ocp.n_variables, "n_constraints": ocp.ng,
         "mesh_intervals": ocp.K, "build_time": ocp.build_time, "derivatives": ocp.derivatives, "nlp_residuals": {},
         "planning_margin": task.margin, "warm_start": "none", "warm_start_duration": None,

@@ -630,6 +630,7 @@ def plan_robot(task: Task, *, robot="panda", start_q=None, tray_offset: float = 
         "solver": solver,
         "return_status": out["rounds"][-1]["status"],
         "optimal": bool(out["rounds"][-1]["success"]),
+        "converged": bool(out["rounds"][-1]["success"]),  # (as tray-level plans report it)
         "iterations": sum(r["iterations"] for r in rounds),
         "solve_time_nlp": sum(r["solve_time"] for r in rounds),
         "rounds": rounds,
