@@ -70,3 +70,26 @@ def test_result_table_drops_a_partial_last_line(tmp_path):
     assert table.done() == {("1",)}
     table.append({"a": 2, "b": 4.0})
     assert [r["b"] for r in table.rows()] == ["2.5", "4"]
+
+
+def test_interleaved_plans_make_one_plan_of_each_variant_in_turn(monkeypatch):
+    """The solve-time benchmarks time their variants in turn (a, b, a, b, ...), so that a drift
+    of the machine's speed weighs on every variant alike; each gets its own medians."""
+    import toptray
+    from toptray.bench.solver import interleaved_plans
+
+    order = []
+
+    class Fake:
+        def __init__(self, t):
+            self.info = {"rounds": [{"solve_time": t}, {"solve_time": 1.0}]}
+
+    def fake_plan(task, method, **opts):
+        order.append(opts["tag"])
+        return Fake(len(order))
+
+    monkeypatch.setattr(toptray, "plan", fake_plan)
+    out = interleaved_plans("task", {"a": {"tag": "a"}, "b": {"tag": "b"}}, 3)
+    assert order == ["a", "b"] * 3
+    # NLP times: the rounds' sum, 1 + (1, 3, 5) for a and 1 + (2, 4, 6) for b
+    assert out["a"][1] == 4.0 and out["b"][1] == 5.0 and out["a"][0].info["rounds"][0]["solve_time"] == 5
