@@ -356,6 +356,7 @@ class RobotOCP:
         stage_names = ("dynamics_scaled",) * NXS + NODE_ROW_NAMES + INNER_ROW_NAMES * interior
         self.row_names = np.array(stage_names * K + ("end_position",) * 3 + ("end_level",) * 2)
         assert self.row_names.size == self.ng
+        self._row_groups = {str(name): np.flatnonzero(self.row_names == name) for name in dict.fromkeys(self.row_names)}
         self.build_time = time.perf_counter() - t0
 
     def _compiled_stage_functions(self, step, stage_path) -> dict | None:
@@ -475,7 +476,7 @@ class RobotOCP:
         g = np.asarray(g, dtype=float)
         excess = np.maximum(np.maximum(lbg - g, g - ubg), 0.0)
         excess[~np.isfinite(g)] = np.nan
-        return {str(name): float(np.max(excess[self.row_names == name])) for name in dict.fromkeys(self.row_names)}
+        return {name: float(np.max(excess[rows])) for name, rows in self._row_groups.items()}
 
     def solve(self, params, lbx, ubx, end_position, w0, lam=None, velocity_scale: float = 1.0,
               attempt: str = "kkt-error", position_margin=0.0, time_left: float = np.inf):
