@@ -97,6 +97,7 @@ def test_unreachable_line_exit_3_with_the_place(tmp_path, capsys):
         (["--robot", "panda", "--start-q", "0", "0", "0", "0", "0", "1", "0"], "q4 = 0.0000"),
         (["--robot", "panda", "--start-q", "0", "0", "0", "-1.5", "0", "1.5", "0.7"], "not level"),
         (["--robot", "panda", "--start", "0", "0", "0"], "--start does not apply"),
+        (["--robot", "panda", "--no-tilt"], "--no-tilt applies to tray-level plans"),
         (["--robot", "kuka"], "invalid choice: 'kuka'"),
         (["--robot", "panda", "--tray-offset", "-0.1"], "tray offset must be in [0, 0.5] m, got -0.1"),
         (["--tray-offset", "0.05"], "--start-q and --tray-offset apply to --robot panda"),
@@ -823,3 +824,12 @@ def test_a_converged_tray_plan_out_of_reach_is_still_infeasible(monkeypatch):
     _tray_plans_with_one_off_the_line(monkeypatch, 0, converged=True)
     res = plan(paper_task(), "optimal", robot="panda", max_rounds=0)
     assert res.status.value == "infeasible" and "inverse kinematics" in res.message
+
+
+def test_a_robot_plan_with_the_tray_kept_level_is_refused():
+    """The robot NLP has no level-tray form: ``tilt=False`` only steered the warm start, and the
+    plan tilted the tray anyway (4.7 deg on the paper's experiment). It is refused, naming it."""
+    from toptray.errors import InvalidInput
+
+    with pytest.raises(InvalidInput, match="tilt=False applies to tray-level plans"):
+        plan(paper_task(), "optimal", robot="panda", tilt=False)

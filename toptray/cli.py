@@ -278,6 +278,9 @@ def _cmd_plan(args) -> int:
             raise InvalidInput(f"--robot needs --method optimal, not {args.method!r}")
         if args.start is not None:
             raise InvalidInput("--start does not apply to --robot (the line starts where --start-q puts the tray)")
+        if args.no_tilt:
+            raise InvalidInput("--no-tilt applies to tray-level plans: a --robot plan always lets the tray tilt "
+                               "(a level-tray robot plan is not implemented)")
     if args.method == "optimal":
         options = {"solver": args.solver, "warm_start": args.warm_start, "tilt": not args.no_tilt}
         if args.mesh is not None:

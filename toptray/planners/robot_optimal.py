@@ -545,6 +545,8 @@ def plan_robot(task: Task, *, robot="panda", start_q=None, tray_offset: float = 
     with the same ``compile`` (:func:`~toptray.planners.optimal.plan_optimal`;
     ``info["tray_level_derivatives"]``).
     ``time_limit`` [s]: the wall-clock budget of the whole plan (step 6), None for none.
+    ``tilt`` must be True: the robot NLP always lets the tray tilt (False raises
+    :class:`~toptray.errors.InvalidInput`).
     Returns (JointTrajectory, info); ``info["start"]`` is the actual start point of R."""
     if robot != "panda":
         raise InvalidInput(f"unknown robot {robot!r} (choose from panda)")
@@ -562,6 +564,11 @@ def plan_robot(task: Task, *, robot="panda", start_q=None, tray_offset: float = 
     n_cruise, max_rounds = options.integer("cruise intervals", n_cruise, 1), options.integer("max rounds", max_rounds, 0)
     options.choice("warm start", warm_start, ("paper", "scurve", "cold"))
     tilt = options.flag("tilt", tilt)
+    if not tilt:
+        # the robot NLP has no level-tray form: tilt only steered its warm start's tray-level
+        # plans, and the plan then tilted the tray anyway (4.7 deg on the paper's experiment)
+        raise InvalidInput("tilt=False applies to tray-level plans: a robot plan always lets the tray tilt "
+                           "(a level-tray robot plan is not implemented)")
     derivatives = "cached" if compile is None else ("compiled" if options.flag("compile", compile) else "stagewise")
     budget = Budget(options.time_limit(time_limit), math.inf)
     rob = load_panda(task.body, tray_offset)
