@@ -833,3 +833,20 @@ def test_a_robot_plan_with_the_tray_kept_level_is_refused():
 
     with pytest.raises(InvalidInput, match="tilt=False applies to tray-level plans"):
         plan(paper_task(), "optimal", robot="panda", tilt=False)
+
+
+def test_the_plot_of_a_robot_plan_measures_progress_from_the_robot_s_start(tmp_path, capsys, monkeypatch):
+    """A robot plan's line starts where --start-q puts the tray, not at --start's origin: the
+    figure's progress along the line runs from 0 to the line's length (before, it was offset by
+    the start point, 0.29 m on this line)."""
+    import toptray.plot
+
+    figures = []
+    real = toptray.plot.figure
+    monkeypatch.setattr(toptray.plot, "figure", lambda result, task: figures.append(real(result, task)) or figures[-1])
+    code, out, err = run(["plan", "--robot", "panda", "--delta", "0.2", "0", "0", "--plot", str(tmp_path / "r.png")], capsys)
+    assert code == 0, err
+    progress = figures[0].axes[0].lines[0].get_ydata()
+    # (the check holds a robot plan's start and end within robot_optimal.LINE_TOL = 1e-4 m; the start
+    # point reported is the forward kinematics of q0 itself, so the first sample is there to rounding)
+    assert abs(progress[0]) < 1e-9 and progress[-1] == pytest.approx(0.2, abs=1e-4)

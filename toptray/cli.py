@@ -309,6 +309,8 @@ def _cmd_plan(args) -> int:
             print(json.dumps(_json_safe(result.summary_dict())))
         print(f"toptray: no feasible plan ({result.status.value}): {result.message}", file=sys.stderr)
         return EXIT_INFEASIBLE
+    if args.robot is not None:  # the line starts where --start-q puts the tray: the plot and summary need that start
+        task = task.replace(start=np.array(result.info["start"]))
     samples = result.samples if result.samples is not None else result.trajectory.sample_1khz()
     if args.verify:
         rep = _replay(samples, task.body)
@@ -329,8 +331,6 @@ def _cmd_plan(args) -> int:
             out["verify"] = result.info["verify"]
         print(json.dumps(_json_safe(out)))
     else:
-        if args.robot is not None:
-            task = task.replace(start=np.array(result.info["start"]))
         baselines = [plan(task, m) for m in ("scurve", "paper") if m != args.method]
         print(_summary(task, result, baselines, samples.t.size))
     return EXIT_OK
