@@ -102,3 +102,29 @@ def test_check_csv_from_python_names_a_bad_file(tmp_path):
     for path, why in cases:
         with pytest.raises(InvalidInput, match="FILE.csv .*" + re.escape(why)):
             check_csv(path, paper_task())
+
+
+def test_the_check_measures_how_far_a_plan_leaves_the_segment_along_the_line():
+    """Samples that back up 2 mm behind the start (a half sine over 0.2 s, its peak on the
+    sample at t = 0.1 s), cross the 0.4 m line along x, and overshoot its end by 3 mm the same
+    way: the metrics are those two distances, and neither is a violation of its own (the task
+    is the line, not the segment)."""
+    import numpy as np
+
+    from toptray.check import check_samples
+    from toptray.model import Cylinder, Task
+    from toptray.trajectory import Samples
+
+    t = np.linspace(0.0, 1.0, 1001)
+    d = 0.4
+    x = np.interp(t, [0.2, 0.8], [0.0, d])
+    x[t < 0.2] = -0.002 * np.sin(np.pi * t[t < 0.2] / 0.2)
+    x[t > 0.8] = d + 0.003 * np.sin(np.pi * (t[t > 0.8] - 0.8) / 0.2)
+    n = t.size
+    zero = np.zeros((n, 3))
+    smp = Samples(t, np.column_stack([x, np.zeros(n), np.zeros(n)]), zero, zero, zero,
+                  np.tile([1.0, 0.0, 0.0, 0.0], (n, 1)), np.broadcast_to(np.eye(3), (n, 3, 3)).copy(), zero, zero, zero)
+    report = check_samples(smp, Task(np.array([d, 0.0, 0.0]), Cylinder(0.008, 0.2)))
+    assert report.metrics["max_behind_start"] == pytest.approx(0.002, abs=1e-15)
+    assert report.metrics["max_past_end"] == pytest.approx(0.003, abs=1e-15)
+    assert not any("behind" in v or "past" in v for v in report.violations)

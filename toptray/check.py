@@ -15,7 +15,9 @@ pressure s = n x M_t / F_n (M_t the tray-plane part of M_R) and the torsion M_R.
 * physics: F_n > 0; |s| <= (1-F) r; |F_t| <= (1-F) mu F_n; |tau_n| <= 2/3 (1-F) mu r F_n;
 * limits: |v|, |a|, |jerk|, |omega|, |alpha|, |d alpha/dt| against the task's limits;
 * the task: starts at ``start`` and ends at ``start + delta`` at rest with the tray level, and
-  never leaves the line.
+  never leaves the line. The line, not the segment: how far the motion goes behind the start
+  and past the end along it is measured (``max_behind_start``, ``max_past_end`` [m]), not
+  judged.
 
 :func:`samples_from_csv` rebuilds every derivative from an exported CSV's positions and
 quaternions alone by finite differences, so a file can be judged without its planner.
@@ -167,6 +169,11 @@ def check_samples(
     rel = smp.position - task.start
     off_line = np.linalg.norm(rel - np.outer(rel @ u, u), axis=1)
     metrics["line_deviation"] = float(np.max(off_line))
+    # how far the motion leaves the segment along the line [m] (not a violation: the task is
+    # the line; a time-optimal plan may back up a little to build up its lean, see the README)
+    progress = rel @ u
+    metrics["max_behind_start"] = float(max(0.0, -np.min(progress)))
+    metrics["max_past_end"] = float(max(0.0, np.max(progress) - task.distance))
     metrics["start_error"] = float(np.linalg.norm(smp.position[0] - task.start))
     metrics["end_error"] = float(np.linalg.norm(smp.position[-1] - (task.start + task.delta)))
     scale = max(1.0, task.distance)

@@ -251,7 +251,8 @@ def _summary(task: Task, result, baselines, n_samples: int) -> str:
         )
     lines.append(
         f"  motion    peak speed {m['max_speed']:.3g} m/s, peak acceleration {m['max_acceleration']:.3g} m/s^2, "
-        f"max tilt {m['max_tilt_deg']:.2f} deg"
+        f"max tilt {m['max_tilt_deg']:.2f} deg; along the line {1e3 * m['max_behind_start']:.2f} mm behind the start, "
+        f"{1e3 * m['max_past_end']:.2f} mm past the end at most"
     )
     note = result.info.get("note")
     if note:
