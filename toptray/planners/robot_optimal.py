@@ -306,7 +306,7 @@ def joint_ratios(robot, durations, Q, DQ, DDQ, jerk) -> dict:
     }
 
 
-def _reference_for_robot(rob, task, q0, tray_traj, N, n_cruise, interior, solver, warm_start, tilt, budget: Budget,
+def _reference_for_robot(rob, task, q0, tray_traj, N, n_cruise, interior, solver, warm_start, budget: Budget,
                          rounds: int = 3, compile: bool | None = None, tray_info: dict | None = None):
     """Warm start of the robot NLP: the tray-level optimum, re-planned with Cartesian limits
     scaled down by the joint limits' excess along it (velocity limits by the joint-velocity
@@ -333,7 +333,7 @@ def _reference_for_robot(rob, task, q0, tray_traj, N, n_cruise, interior, solver
                 raise
             if best is not None:
                 break
-            status = (tray_info or {}).get("return_status")
+            status = tray_info["return_status"]  # (not converged: the first plan's info is given)
             what = ("the time limit cut short the tray-level plan of the warm start" if budget.out_of_time else
                     "the tray-level plan of the warm start did not converge")
             raise SolverFailed(f"{what} ({status}), and its iterate leaves the Panda's reach: {exc}",
@@ -351,7 +351,7 @@ def _reference_for_robot(rob, task, q0, tray_traj, N, n_cruise, interior, solver
                       jerk=lim.jerk / sj, angular_jerk=lim.angular_jerk / sj)
         try:
             tray_traj, replan_info = plan_optimal(task.replace(limits=lim), N=N, interior=interior, solver=solver,
-                                        warm_start=warm_start, tilt=tilt, refine=False, time_limit=_tray_time_limit(budget),
+                                        warm_start=warm_start, refine=False, time_limit=_tray_time_limit(budget),
                                         steep_cold_start=STEEP_COLD_START, level_start=REPLAN_LEVEL_START,
                                         speculate=SPECULATE_REPLANS, compile=compile)
         except Infeasible:
@@ -423,15 +423,15 @@ def stretch_for(ex: dict) -> float | None:
 LAST_RESORT = ("monotone",)
 
 
-def _start_guess(ocp, rob, task, q0, N, n_cruise, interior, solver, start, tilt, budget: Budget,
+def _start_guess(ocp, rob, task, q0, N, n_cruise, interior, solver, start, budget: Budget,
                  compile: bool | None = None) -> dict:
     """The robot NLP's guess from one start: the tray-level optimum from the analytic plan
     ``start`` on the robot's mesh (not refined), made robot-aware by
     :func:`_reference_for_robot`, as a stage-wise vector with its time unit and ramp bound."""
-    tray_traj, tray_info = plan_optimal(task, N=N, interior=interior, solver=solver, warm_start=start, tilt=tilt,
+    tray_traj, tray_info = plan_optimal(task, N=N, interior=interior, solver=solver, warm_start=start,
                                         refine=False, time_limit=_tray_time_limit(budget), steep_cold_start=STEEP_COLD_START,
                                         compile=compile)
-    guess = _reference_for_robot(rob, task, q0, tray_traj, N, n_cruise, interior, solver, start, tilt, budget,
+    guess = _reference_for_robot(rob, task, q0, tray_traj, N, n_cruise, interior, solver, start, budget,
                                  compile=compile, tray_info=tray_info)
     durations, layout_ok, (Q, DQ, DDQ, jerk), guess_limits = guess
     X0 = np.column_stack([Q, DQ, DDQ, np.append(durations, durations[-1])])
@@ -563,8 +563,7 @@ def plan_robot(task: Task, *, robot="panda", start_q=None, tray_offset: float = 
     N, interior = options.integer("mesh size N", N, 2), options.integer("interior points", interior, 0)
     n_cruise, max_rounds = options.integer("cruise intervals", n_cruise, 1), options.integer("max rounds", max_rounds, 0)
     options.choice("warm start", warm_start, ("paper", "scurve", "cold"))
-    tilt = options.flag("tilt", tilt)
-    if not tilt:
+    if not options.flag("tilt", tilt):
         # the robot NLP has no level-tray form: tilt only steered its warm start's tray-level
         # plans, and the plan then tilted the tray anyway (4.7 deg on the paper's experiment)
         raise InvalidInput("tilt=False applies to tray-level plans: a robot plan always lets the tray tilt "
@@ -599,8 +598,7 @@ def plan_robot(task: Task, *, robot="panda", start_q=None, tray_offset: float = 
             if out is not None and budget.out_of_time:
                 break
             if start not in guesses:
-                guesses[start] = _start_guess(ocp, rob, task, q0, N, n_cruise, interior, solver, start, tilt, budget,
-                                              compile)
+                guesses[start] = _start_guess(ocp, rob, task, q0, N, n_cruise, interior, solver, start, budget, compile)
             g = guesses[start]
             if budget.out_of_time:  # (the tray-level plans of the guess took the rest)
                 break
