@@ -351,12 +351,11 @@ class RobotOCP:
         stride = NXS + NUS
         self._xi = np.array([k * stride + np.arange(NXS) for k in range(K + 1)])
         self._ui = np.array([k * stride + NXS + np.arange(NUS) for k in range(K)])
-        rows = NXS + self.n_path
-        self._gap_rows = np.concatenate([k * rows + np.arange(NXS) for k in range(K)])
         stage_names = ("dynamics_scaled",) * NXS + NODE_ROW_NAMES + INNER_ROW_NAMES * interior
         self.row_names = np.array(stage_names * K + ("end_position",) * 3 + ("end_level",) * 2)
         assert self.row_names.size == self.ng
         self._row_groups = {str(name): np.flatnonzero(self.row_names == name) for name in dict.fromkeys(self.row_names)}
+        self._gap_rows = self._row_groups["dynamics_scaled"]
         self.build_time = time.perf_counter() - t0
 
     def _compiled_stage_functions(self, step, stage_path) -> dict | None:
