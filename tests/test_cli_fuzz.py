@@ -35,6 +35,7 @@ for flag, value in (("--method", "bogus"), ("--solver", "snopt"), ("--warm-start
     PLAN_CASES.append(([flag, value], [value]))
 CONFLICTS = [
     (["--method", "scurve", "--no-tilt"], ["--no-tilt"]),
+    (["--method", "paper", "--true-cruise"], ["--true-cruise"]),
     (["--method", "paper", "--mesh", "10"], ["--mesh"]),
     (["--method", "scurve", "--solver", "fatrop"], ["--solver"]),
     (["--method", "paper", "--warm-start", "cold"], ["--warm-start"]),

@@ -88,7 +88,9 @@ def test_cli_compile_reaches_the_tray_nlp(monkeypatch, capsys, fresh_ocps):
     assert code == 0, err
     obj = json.loads(out)
     assert obj["check_passed"] and obj["info"]["derivatives"] == "compiled"
-    assert calls == [list(COMPILED_TRAY_FUNCTIONS)]
+    # the same functions for both NLPs: the true-cruise one and the free-middle one
+    # (toptray.planners.optimal, step 6)
+    assert calls == [list(COMPILED_TRAY_FUNCTIONS)] * 2 and obj["info"]["middle"]["free"]
 
 
 def test_cli_compile_without_a_compiler_exit_2(tmp_path, monkeypatch, capsys, fresh_ocps):

@@ -325,11 +325,12 @@ def test_an_unconfirmed_level_tray_optimum_does_not_replace_a_converged_one_with
 
 def test_level_tray_optimum_is_polished_with_tilt(monkeypatch):
     """From the level-tray optimum the tilted problem still finds the tilted optimum (on the
-    paper's experiment tilting pays 3.3 %, README), so a failed tilted start costs nothing."""
+    paper's experiment tilting pays 3.3 %, README), so a failed tilted start costs nothing.
+    (The true-cruise plan: the free-middle re-solve would come after it.)"""
     from toptray.planners.optimal import POLISH_START
 
     _tilted_starts_fail(monkeypatch, spare=(POLISH_START,))
-    res = plan(paper_task(), "optimal", warm_start="scurve")
+    res = plan(paper_task(), "optimal", warm_start="scurve", free_middle=False)
     assert res.status is Status.OPTIMAL, res.message
     assert res.info["rounds"][-1]["start"] == POLISH_START
     assert res.duration < plan(paper_task(), "paper").duration
@@ -351,7 +352,8 @@ def test_a_failed_try_of_a_start_is_followed_by_the_next_solver_in_order(monkeyp
     monkeypatch.setattr(ocp_mod, "WARM_START_OPTIONS", {**ocp_mod.WARM_START_OPTIONS, "ipopt.max_iter": 1000})
     fresh = ocp_mod.TrayOCP(15, 2, "ipopt", tuple(one.items()))  # the exact-Hessian solver: one iteration
     monkeypatch.setattr(opt_mod, "get_ocp", lambda *args, **kwargs: fresh)
-    res = plan(paper_task(), "optimal")
+    # (the true-cruise plan: this NLP has one middle interval, the free-middle re-solve needs another)
+    res = plan(paper_task(), "optimal", free_middle=False)
     assert res.status is Status.OPTIMAL, res.message
     tries = [r for r in res.info["rounds"] if r["attempt"] != "warm start"]
     assert [r["attempt"] for r in tries] == names
@@ -360,7 +362,7 @@ def test_a_failed_try_of_a_start_is_followed_by_the_next_solver_in_order(monkeyp
     assert [r["hessian"] for r in tries] == ["limited-memory", "limited-memory", "exact", "exact"]
     assert tries[-1]["barrier"] == "monotone"
     # the same local optimum as the default solve of the paper's experiment, to the NLP's tolerance
-    assert res.duration == pytest.approx(plan(paper_task(), "optimal").duration, rel=1e-6)
+    assert res.duration == pytest.approx(plan(paper_task(), "optimal", free_middle=False).duration, rel=1e-6)
 
 
 def _paper_plan_with_quasi_newton_options(monkeypatch, extra: dict):
@@ -373,7 +375,7 @@ def _paper_plan_with_quasi_newton_options(monkeypatch, extra: dict):
                                              for k, v in ocp_mod.ATTEMPTS.items()})
     fresh = ocp_mod.TrayOCP(15, 2, "ipopt")
     monkeypatch.setattr(opt_mod, "get_ocp", lambda *args, **kwargs: fresh)
-    return plan(paper_task(), "optimal")
+    return plan(paper_task(), "optimal", free_middle=False)  # (the true-cruise NLP only)
 
 
 def test_leaving_out_the_parameter_multipliers_leaves_the_plan_the_same(monkeypatch):
@@ -387,9 +389,18 @@ def test_leaving_out_the_parameter_multipliers_leaves_the_plan_the_same(monkeypa
 
     assert set(ocp_mod.NO_PARAMETER_MULTIPLIERS) == {"calc_lam_p", "no_nlp_grad"}
     ours = plan(paper_task(), "optimal")
-    defaults = ocp_mod.TrayOCP(15, 2, "ipopt", (("calc_lam_p", True), ("no_nlp_grad", False)))
-    monkeypatch.setattr(opt_mod, "get_ocp", lambda *args, **kwargs: defaults)
+    shapes = {}
+
+    def with_defaults(N, interior, solver, options, derivatives, middle=1):
+        if middle not in shapes:
+            # (CasADi's evaluation: the compiled stage functions have no derivatives to give those multipliers)
+            shapes[middle] = ocp_mod.TrayOCP(N, interior, solver, (("calc_lam_p", True), ("no_nlp_grad", False)),
+                                             "sx", middle)
+        return shapes[middle]
+
+    monkeypatch.setattr(opt_mod, "get_ocp", with_defaults)
     ref = plan(paper_task(), "optimal")
+    assert set(shapes) == {1, opt_mod.FREE_MIDDLE_INTERVALS}  # (both NLPs were the reference's)
     assert [r["iterations"] for r in ours.info["rounds"]] == [r["iterations"] for r in ref.info["rounds"]]
     a, b = ours.trajectory.sample_1khz(), ref.trajectory.sample_1khz()
     for name in ("t", "position", "velocity", "acceleration", "quaternion", "alpha"):
@@ -533,7 +544,7 @@ def test_a_stalled_quasi_newton_try_is_finished_by_the_exact_hessian(monkeypatch
     monkeypatch.undo()
     # the same local optimum as the default solve, to the NLP's tolerance (1e-9) and the jerk
     # regularization's O(REG) = 1e-9 relative shift: 1e-6 leaves room, another optimum differs by 1e-4 or more
-    assert res.duration == pytest.approx(plan(paper_task(), "optimal").duration, rel=1e-6)
+    assert res.duration == pytest.approx(plan(paper_task(), "optimal", free_middle=False).duration, rel=1e-6)
 
 
 def test_a_solve_stopped_at_the_acceptable_level_is_not_converged():
@@ -575,10 +586,11 @@ def test_a_mesh_too_coarse_for_the_analytic_plan_is_refined():
     on N = 30, where the optimum beats the `paper` plan, and the result says which mesh it is on."""
     task = _squat_low_friction_task()
     bar = min(plan(task, "paper").duration, plan(task, "scurve").duration)
-    pinned = plan(task, "optimal", refine=False)
+    # (the true-cruise plans: freed, the middle lets the N = 15 optimum beat the paper plan too)
+    pinned = plan(task, "optimal", refine=False, free_middle=False)
     assert pinned.status is Status.FAILED and "slower than the analytic plan" in pinned.message
     assert pinned.duration > bar
-    res = plan(task, "optimal")
+    res = plan(task, "optimal", free_middle=False)
     assert res.status is Status.OPTIMAL, res.message
     assert res.duration < bar and res.check.passed
     assert res.info["mesh_refined"]["from_N"] == 15 and res.info["mesh_refined"]["to_N"] == 30
@@ -598,7 +610,7 @@ def test_a_refinement_that_does_not_help_keeps_the_failure_and_says_so(monkeypat
     import toptray.planners.optimal as opt_mod
 
     monkeypatch.setattr(opt_mod, "NEVER_SLOWER_TOL", -0.5)
-    res = plan(paper_task(), "optimal")
+    res = plan(paper_task(), "optimal", free_middle=False)  # (the true-cruise NLP, get_ocp(15))
     assert res.status is Status.FAILED
     assert "on a mesh twice as fine (N = 30) the plan" in res.message and "not faster" in res.message
     assert "mesh_refined" not in res.info and res.info["mesh_intervals"] == get_ocp(15).K
@@ -619,7 +631,7 @@ def test_a_hard_start_found_by_the_property_suite_converges():
                 Limits(0.06, 40.0, 1.18e4, 10.8, 9.0, 6e3), margin=0.134)
     res = plan(task, "optimal")
     assert res.status is Status.OPTIMAL, res.message
-    assert res.info["rounds"][-1]["success"]
+    assert res.info["converged"]
     assert res.duration < plan(task, "scurve").duration
 
 
@@ -635,3 +647,100 @@ def test_every_round_gives_the_limits_it_was_solved_with():
     for before, after in zip(rounds, rounds[1:]):
         if after["start"] == before["start"] and after["tilt"] == before["tilt"]:
             assert all(after["limits"][k] <= before["limits"][k] for k in before["limits"])
+
+
+def test_the_middle_cut_into_intervals_is_the_same_trajectory():
+    """split_middle maps a vector of the one-middle-interval NLP onto the NLP with
+    FREE_MIDDLE_INTERVALS equal middle intervals: on a random trajectory (random jerks and
+    interval lengths, states integrated here with the cubic of constant jerk) the split vector
+    has no collocation gaps, its middle intervals are equal, and the progress, lean and roll it
+    encodes are the same functions of time at 1000 points. The tolerances are rounding: states
+    of size <= 1 summed over 40 intervals (1e-12)."""
+    from toptray.piecewise import JerkSegments
+    from toptray.planners.optimal import FREE_MIDDLE_INTERVALS, split_middle
+
+    ocp, ocp_split = get_ocp(6), get_ocp(6, middle=FREE_MIDDLE_INTERVALS)
+    rng = np.random.default_rng(7)
+    h = rng.uniform(0.01, 0.1, ocp.K)
+    jerks = rng.uniform(-1.0, 1.0, (ocp.K, 3))
+    X = np.zeros((ocp.K + 1, NX + 1))
+    for k in range(ocp.K):
+        for c in range(3):
+            p, v, a = X[k, 3 * c: 3 * c + 3]
+            j, d = jerks[k, c], h[k]
+            X[k + 1, 3 * c: 3 * c + 3] = (p + v * d + a * d ** 2 / 2 + j * d ** 3 / 6, v + a * d + j * d ** 2 / 2, a + j * d)
+    X[:-1, NX], X[-1, NX] = h, h[-1]
+    U = np.column_stack([jerks, np.append(np.diff(h), 0.0)])
+    assert ocp.gap_residual(X, U) < 1e-12
+    w = split_middle(ocp, ocp_split, ocp.pack(X, U))
+    Xs, Us = w[ocp_split._xi], w[ocp_split._ui]
+    assert ocp_split.gap_residual(Xs, Us) < 1e-12
+    middle = [k for k, b in enumerate(ocp_split.blocks) if b == "cruise"]
+    c = ocp.blocks.index("cruise")
+    assert len(middle) == FREE_MIDDLE_INTERVALS
+    np.testing.assert_allclose(Xs[middle, NX], h[c] / FREE_MIDDLE_INTERVALS, rtol=1e-14)
+    # every interval's length is its node's h, and h_{k+1} = h_k + dh_k
+    np.testing.assert_allclose(Xs[1:-1, NX], Xs[:-2, NX] + Us[:-1, 3], atol=1e-15)
+    t = np.linspace(0.0, h.sum(), 1000)
+    for c in range(3):
+        one = JerkSegments.from_jerks(h, jerks[:, c])
+        cut = JerkSegments.from_jerks(Xs[:-1, NX], Us[:, c])
+        for order in range(3):
+            np.testing.assert_allclose(cut.evaluate(t, order), one.evaluate(t, order), rtol=0, atol=1e-12)
+
+
+def test_free_middle_bounds_differ_only_in_the_middle():
+    """The true cruise fixes the middle intervals' jerks to 0 and the rates at the start of the
+    first to 0; free_middle bounds them by the limits like every other interval's; nothing else
+    differs."""
+    task = paper_task()
+    ocp = get_ocp(6, middle=3)
+    lim = task.limits
+    true_lo, true_hi = ocp.bounds(task, lim)
+    free_lo, free_hi = ocp.bounds(task, lim, free_middle=True)
+    middle = [k for k, b in enumerate(ocp.blocks) if b == "cruise"]
+    jerk_idx = np.concatenate([ocp._ui[k][:3] for k in middle])
+    rate_idx = ocp._xi[middle[0]][[2, 4, 5, 7, 8]]
+    assert np.all(true_lo[jerk_idx] == 0) and np.all(true_hi[jerk_idx] == 0)
+    assert np.all(true_lo[rate_idx] == 0) and np.all(true_hi[rate_idx] == 0)
+    jr = lim.angular_jerk
+    for k in middle:
+        np.testing.assert_array_equal(free_hi[ocp._ui[k][:3]], [lim.jerk, jr, jr])
+    np.testing.assert_array_equal(free_hi[rate_idx], [lim.acceleration, lim.angular_velocity, lim.angular_acceleration,
+                                                      lim.angular_velocity, lim.angular_acceleration])
+    changed = np.flatnonzero((true_lo != free_lo) | (true_hi != free_hi))
+    assert set(changed) == set(jerk_idx) | set(rate_idx)
+
+
+def test_the_free_middle_plan_need_not_stop_the_tray_turning_and_is_faster():
+    """The restriction the free middle removes, seen on the trajectories: the true-cruise plan of
+    the 0.2 m line passes through a state with zero acceleration and zero tilt rates (the start
+    of its cruise), the free-middle plan never comes near one, and is faster. On a grid of 4 us,
+    max(|s''|/a_max, |phi'|/w_max, |phi''|/alpha_max) moves by at most 4e-6 s times
+    max(j_max/a_max, alpha_max/w_max, jr_max/alpha_max) = 2.7e-3 between neighbours: the true
+    cruise must come within that, the free plan must stay 20 times further. The free plan's
+    record names the true-cruise duration it improved on: the plan made with free_middle=False
+    (deterministic, rounding only)."""
+    task = Task(np.array([0.2, 0.0, 0.0]), Cylinder(0.008, 0.2))
+    lim = task.limits
+    true = plan(task, "optimal", free_middle=False)
+    free = plan(task, "optimal")
+    assert true.status is Status.OPTIMAL and free.status is Status.OPTIMAL and free.check.passed
+    assert true.info["middle"] == {"free": False}
+    assert free.info["middle"]["free"] is True
+    assert free.info["middle"]["true_cruise_duration"] == pytest.approx(true.duration, rel=1e-12)
+    assert free.duration < true.duration
+    assert any(r["start"] == "free middle" for r in free.info["rounds"])
+    assert not any(r["start"] == "free middle" for r in true.info["rounds"])
+    step = 4e-6
+    bound = step * max(lim.jerk / lim.acceleration, lim.angular_acceleration / lim.angular_velocity,
+                       lim.angular_jerk / lim.angular_acceleration)
+
+    def nearest_rest(traj):
+        t = np.arange(0.01, traj.duration - 0.01, step)  # (the ends are at rest)
+        return np.min(np.maximum.reduce([np.abs(traj.progress.evaluate(t, 2)) / lim.acceleration,
+                                         np.abs(traj.lean.evaluate(t, 1)) / lim.angular_velocity,
+                                         np.abs(traj.lean.evaluate(t, 2)) / lim.angular_acceleration]))
+
+    assert nearest_rest(true.trajectory) <= bound
+    assert nearest_rest(free.trajectory) > 20 * bound

@@ -98,6 +98,7 @@ def test_unreachable_line_exit_3_with_the_place(tmp_path, capsys):
         (["--robot", "panda", "--start-q", "0", "0", "0", "-1.5", "0", "1.5", "0.7"], "not level"),
         (["--robot", "panda", "--start", "0", "0", "0"], "--start does not apply"),
         (["--robot", "panda", "--no-tilt"], "--no-tilt applies to tray-level plans"),
+        (["--robot", "panda", "--true-cruise"], "--true-cruise applies to tray-level plans"),
         (["--robot", "kuka"], "invalid choice: 'kuka'"),
         (["--robot", "panda", "--tray-offset", "-0.1"], "tray offset must be in [0, 0.5] m, got -0.1"),
         (["--tray-offset", "0.05"], "--start-q and --tray-offset apply to --robot panda"),

@@ -11,6 +11,7 @@ import pytest
 import toptray.planners.optimal as optimal
 from toptray.model import Limits, paper_task
 from toptray.planners.optimal import plan_optimal
+from toptray.planners.robot_optimal import WARM_START_FREE_MIDDLE
 
 pytestmark = pytest.mark.skipif(not hasattr(os, "fork"), reason="needs os.fork")
 
@@ -23,7 +24,9 @@ REPLAN_LIMITS = Limits(velocity=0.357, acceleration=3.96, jerk=2100.0, angular_v
 
 def _plan(speculate: bool, **kw):
     task = paper_task().replace(limits=REPLAN_LIMITS)
-    return plan_optimal(task, N=6, refine=False, steep_cold_start=False, level_start=False, speculate=speculate, **kw)
+    # (as the robot's re-plans make it: the middle kept a true cruise, WARM_START_FREE_MIDDLE)
+    return plan_optimal(task, N=6, refine=False, steep_cold_start=False, level_start=False, speculate=speculate,
+                        free_middle=WARM_START_FREE_MIDDLE, **kw)
 
 
 def _same(a, b):

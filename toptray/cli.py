@@ -124,6 +124,10 @@ def build_parser() -> argparse.ArgumentParser:
                    "(exit 3 and no files unless upright)")
     g = pp.add_argument_group("optimal method")
     g.add_argument("--no-tilt", action="store_true", help="keep the tray level (the optimum is then the exact S-curve)")
+    g.add_argument("--true-cruise", action="store_true", dest="true_cruise",
+                   help="keep the middle interval a true cruise (zero acceleration and tilt rates at its start, zero "
+                        "jerk): skips the re-solve with it free, which takes more iterations and shortens plans by up "
+                        "to about 1 %%")
     g.add_argument("--solver", choices=["ipopt", "fatrop"], default="ipopt", help="NLP solver (default ipopt)")
     g.add_argument("--warm-start", choices=["paper", "scurve", "cold"], default="paper", dest="warm_start",
                    help="initial guess (default paper; cold: a straight-line guess, for comparison)")
@@ -282,8 +286,13 @@ def _cmd_plan(args) -> int:
         if args.no_tilt:
             raise InvalidInput("--no-tilt applies to tray-level plans: a --robot plan always lets the tray tilt "
                                "(a level-tray robot plan is not implemented)")
+        if args.true_cruise:
+            raise InvalidInput("--true-cruise applies to tray-level plans: the middle intervals of a --robot plan "
+                               "are always free")
     if args.method == "optimal":
         options = {"solver": args.solver, "warm_start": args.warm_start, "tilt": not args.no_tilt}
+        if args.true_cruise:
+            options["free_middle"] = False
         if args.mesh is not None:
             if args.mesh < 2:
                 raise InvalidInput(f"--mesh must be an integer >= 2, got {args.mesh}")
@@ -300,10 +309,10 @@ def _cmd_plan(args) -> int:
                 options["tray_offset"] = args.tray_offset
         if args.compile:
             options["compile"] = True
-    elif (args.no_tilt or args.mesh is not None or args.solver != "ipopt" or args.warm_start != "paper"
-          or args.time_limit is not None or args.compile):
-        raise InvalidInput(f"--no-tilt, --solver, --warm-start, --mesh, --time-limit and --compile apply to --method "
-                           f"optimal, not {args.method!r}")
+    elif (args.no_tilt or args.true_cruise or args.mesh is not None or args.solver != "ipopt"
+          or args.warm_start != "paper" or args.time_limit is not None or args.compile):
+        raise InvalidInput(f"--no-tilt, --true-cruise, --solver, --warm-start, --mesh, --time-limit and --compile apply "
+                           f"to --method optimal, not {args.method!r}")
     result = plan(task, args.method, **options)
     if not result.ok:
         if args.json:

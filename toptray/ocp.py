@@ -137,6 +137,18 @@ ATTEMPTS = {
     # the exact Hessian, monotone barrier update from mu_init 0.1 (TrayOCP.robust_solver)
     "monotone": ROBUST_OPTIONS,
 }
+#: tries made only where asked (:meth:`TrayOCP.attempt_solver`), not in the order of ATTEMPTS:
+#: "quasi-newton-near" is the first try from a converged optimum of a relaxed problem (the
+#: free-middle re-solve, :func:`toptray.planners.optimal.plan_optimal`): IPOPT pushes the
+#: starting point only 1e-6 (relative) into its bounds instead of 1e-2, so the solve begins
+#: next to that optimum. Measured on 12 lines from the true-cruise optimum: with 1e-6 the
+#: paper's experiment 74 iterations to -0.288 % (IPOPT's default push: 35 + 86 after a stall,
+#: to -0.121 %), 0.5 m at +28.6 deg -0.338 % (-0.143 %), 0.8 m at -28.6 deg -0.294 %
+#: (-0.218 %), the same optimum on the other 9; 1e-5 and 1e-7 were worse on 3 and 4 of them
+NEAR_ATTEMPTS = {
+    "quasi-newton-near": {**_LBFGS, "ipopt.adaptive_mu_globalization": "kkt-error",
+                          "ipopt.bound_push": 1e-6, "ipopt.bound_frac": 1e-6},
+}
 
 
 def exact_phase_layout(switches, T: float, N: int, ramp_max: float = np.inf):
@@ -208,10 +220,10 @@ class MotionScales:
                    limits.angular_acceleration, limits.angular_jerk)
 
     @classmethod
-    def from_plan(cls, progress, lean, limits, floor: float = 1e-2) -> "MotionScales":
-        """The limits, except for the quantities of :data:`PLAN_SCALED`: the peaks of a plan's
-        line motion ``progress`` and tilt ``lean`` (JerkSegments), at most the limit. A peak
-        below ``floor`` times its limit (a level or nearly level tray, ``lean`` None) says
+    def from_plan(cls, progress, lean, limits, floor: float = 1e-2, quantities: tuple = PLAN_SCALED) -> "MotionScales":
+        """The limits, except for the ``quantities`` (default :data:`PLAN_SCALED`): the peaks of
+        a plan's line motion ``progress`` and tilt ``lean`` (JerkSegments), at most the limit. A
+        peak below ``floor`` times its limit (a level or nearly level tray, ``lean`` None) says
         nothing about the optimum's size: the limit is used instead."""
         lim = cls.of_limits(limits)
 
@@ -223,7 +235,7 @@ class MotionScales:
 
         plan = {"v": (progress, 1), "a": (progress, 2), "j": (progress, 3), "w": (lean, 1), "alpha": (lean, 2),
                 "jr": (lean, 3)}
-        return cls(**{k: peak(*plan[k], getattr(lim, k)) if k in cls.PLAN_SCALED else getattr(lim, k) for k in plan})
+        return cls(**{k: peak(*plan[k], getattr(lim, k)) if k in quantities else getattr(lim, k) for k in plan})
 
 
 def _scale_entries(prm: dict) -> tuple[list, list]:
@@ -422,10 +434,11 @@ class RawSolution:
     residuals: dict
 
 
-def stage_blocks(N: int) -> list[str]:
+def stage_blocks(N: int, middle: int = 1) -> list[str]:
     """Block of every interval: a jerk ramp, N equal intervals and a jerk ramp for the
-    acceleration (A) and deceleration (D) phases, with one cruise interval between them."""
-    return ["A0"] + ["A"] * N + ["A1", "cruise", "D0"] + ["D"] * N + ["D1"]
+    acceleration (A) and deceleration (D) phases, with ``middle`` equal intervals (the "cruise"
+    block) between them."""
+    return ["A0"] + ["A"] * N + ["A1"] + ["cruise"] * middle + ["D0"] + ["D"] * N + ["D1"]
 
 
 class TrayOCP:
@@ -436,13 +449,14 @@ class TrayOCP:
     a block are equal and every block has its own free length.
     """
 
-    def __init__(self, N: int, interior: int = 2, solver: str = "ipopt", options: tuple = (), derivatives: str = "sx"):
+    def __init__(self, N: int, interior: int = 2, solver: str = "ipopt", options: tuple = (), derivatives: str = "sx",
+                 middle: int = 1):
         if solver not in ("ipopt", "fatrop"):
             raise ValueError(f"unknown solver {solver!r}")
         if derivatives not in ("sx", "compiled", "cached"):
             raise ValueError(f"unknown derivatives {derivatives!r}")
-        self.N, self.interior, self.solver_name = N, interior, solver
-        self.blocks = stage_blocks(N)
+        self.N, self.interior, self.solver_name, self.middle = N, interior, solver, middle
+        self.blocks = stage_blocks(N, middle)
         K = self.K = len(self.blocks)
         t0 = time.perf_counter()
         xs = ca.SX.sym("x", NXS)  # scaled stage state (motion, h)
@@ -567,11 +581,17 @@ class TrayOCP:
             sc.v, sc.a, sc.j, sc.w, sc.alpha, sc.jr,
         ])
 
-    def bounds(self, task: Task, limits, tilt: bool = True, roll: bool = True, ramp_max: float = np.inf):
+    def bounds(self, task: Task, limits, tilt: bool = True, roll: bool = True, ramp_max: float = np.inf,
+               free_middle: bool = False):
         """(lbx, ubx) of the stage-wise variables (physical units) for a rest-to-rest move.
 
-        The cruise interval starts (and so runs) with zero acceleration and zero tilt rates, so
-        that its constant-velocity, constant-tilt motion is checked exactly at one point; ramp
+        The middle ("cruise") interval starts (and so runs) with zero acceleration and zero tilt
+        rates, so that its constant-velocity, constant-tilt motion is checked exactly at one
+        point -- a *true cruise*. That is a restriction of the problem: every plan then passes
+        through a state with zero acceleration and zero tilt rates. With ``free_middle`` it is an
+        ordinary interval (its jerks within the limits, its starting rates free, its contact
+        conditions checked at its node and interior points like every other interval's), so the
+        tray may keep rotating and the acceleration keep changing between the two phases. Ramp
         intervals are at most ``ramp_max`` [s] long."""
         inf = np.inf
         phi_max = np.radians(80.0) if tilt else 0.0
@@ -588,13 +608,13 @@ class TrayOCP:
         for k, blk in enumerate(self.blocks):
             last_of_block = k + 1 < self.K and self.blocks[k + 1] != blk
             u_hi = np.array([limits.jerk, jr_ if tilt else 0.0, jr_ if (tilt and roll) else 0.0, inf if last_of_block else 0.0])
-            if blk == "cruise":
+            if blk == "cruise" and not free_middle:
                 u_hi[:3] = 0.0
             lbx[self._ui[k]], ubx[self._ui[k]] = -u_hi, u_hi
         for k, blk in enumerate(self.blocks):
             if blk in ("A0", "A1", "D0", "D1"):
                 ubx[self._xi[k][NX]] = ramp_max
-            if blk == "cruise":
+            if blk == "cruise" and not free_middle and self.blocks[k - 1] != "cruise":
                 rates = self._xi[k][[2, 4, 5, 7, 8]]
                 lbx[rates] = ubx[rates] = 0.0
         lbx[self._xi[0][:NX]] = ubx[self._xi[0][:NX]] = 0.0
@@ -646,7 +666,8 @@ class TrayOCP:
                 ramp = min(ramp, 0.25 * T)
                 layout = (ramp, (T - 2 * ramp) / self.N, ramp)
             lengths.append(layout)
-        h = [lengths[0][0]] + [lengths[0][1]] * self.N + [lengths[0][2], t_cruise, lengths[1][0]] + [lengths[1][1]] * self.N + [lengths[1][2]]
+        h = ([lengths[0][0]] + [lengths[0][1]] * self.N + [lengths[0][2]] + [t_cruise / self.middle] * self.middle
+             + [lengths[1][0]] + [lengths[1][1]] * self.N + [lengths[1][2]])
         h = np.array(h)
         t = np.concatenate([[0.0], np.cumsum(h)])
         X = np.zeros((self.K + 1, NXS))
@@ -717,13 +738,14 @@ class TrayOCP:
         optima 0.07 % longer on average (-0.9 % to +1.3 %)."""
         if self.solver_name != "ipopt":
             return self.solver
-        if attempt not in ATTEMPTS:
+        tries = {**ATTEMPTS, **NEAR_ATTEMPTS}
+        if attempt not in tries:
             raise ValueError(f"unknown attempt {attempt!r}")
         if attempt == "monotone":
             return self.robust_solver
         if attempt not in self._attempt_solvers:
             name = "tray_ocp_" + attempt.replace("-", "_")
-            self._attempt_solvers[attempt] = solver_variant(name, self._nlp, self._opts, ATTEMPTS[attempt])
+            self._attempt_solvers[attempt] = solver_variant(name, self._nlp, self._opts, tries[attempt])
         return self._attempt_solvers[attempt]
 
     def solve(self, params, lbx, ubx, w0, lam_x0=None, lam_g0=None, attempt: str = "quasi-newton",
@@ -781,11 +803,20 @@ def _compiled_stage_functions(step, stage_path, derivatives: str) -> dict | None
     return stage_library(names, derivation_key(step, stage_path, REG), derivatives, build)
 
 
-@functools.lru_cache(maxsize=16)
-def get_ocp(N: int, interior: int = 2, solver: str = "ipopt", options: tuple = (), derivatives: str = "sx") -> TrayOCP:
+def get_ocp(N: int, interior: int = 2, solver: str = "ipopt", options: tuple = (), derivatives: str = "sx",
+            middle: int = 1) -> TrayOCP:
     """The NLP for this shape, built once per process and reused across solves (``options``:
     extra solver options as a tuple of (key, value) pairs; ``derivatives``: "sx" CasADi's
     evaluation, "compiled" the stage functions as compiled C, compiled into the cache first if
     needed, "cached" those if the cache has them, else CasADi's, :data:`COMPILED_TRAY_FUNCTIONS`;
-    the same values either way, so the same plan)."""
-    return TrayOCP(N, interior, solver, options, derivatives)
+    the same values either way, so the same plan; ``middle``: intervals between the phases).
+    The same NLP however the arguments are given (defaults left out or spelled out)."""
+    return _cached_ocp(N, interior, solver, tuple(options), derivatives, middle)
+
+
+@functools.lru_cache(maxsize=16)
+def _cached_ocp(N, interior, solver, options, derivatives, middle) -> TrayOCP:
+    return TrayOCP(N, interior, solver, options, derivatives, middle)
+
+
+get_ocp.cache_clear = _cached_ocp.cache_clear  # (forget every NLP built)

@@ -75,6 +75,7 @@ def interleaved_plans(task, variants: dict, repeats: int) -> dict:
 
 def run_solver(out: str, quick: bool) -> str:
     from ..ocp import get_ocp
+    from ..planners.optimal import FREE_MIDDLE_INTERVALS
 
     table = ResultTable(os.path.join(out, "solver.csv"), COLUMNS, ["level", "N", "solver", "start"])
     run_id = time.strftime("%Y%m%dT%H%M%S")
@@ -98,7 +99,8 @@ def run_solver(out: str, quick: bool) -> str:
             plan(task, "optimal", robot="panda", max_rounds=0, compile=False)  # build the NLP outside the timing
             res, t_nlp, t_plan = timed_plans(task, repeats, robot="panda", compile=False)
         else:
-            get_ocp(case["N"], 2, case["solver"])  # build outside the timing
+            for middle in (1, FREE_MIDDLE_INTERVALS):  # build both NLP shapes outside the timing
+                get_ocp(case["N"], 2, case["solver"], (), "sx", middle)
             # CasADi's evaluation of the NLP (compile=False), as the robot rows, whatever the cache holds
             opts = {"N": case["N"], "solver": case["solver"], "warm_start": case["start"], "refine": False,
                     "compile": False}

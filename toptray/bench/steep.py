@@ -12,6 +12,10 @@ from 0 to 89 deg, up and down, and a few objects, it plans each task three ways,
 
 and records T* [s], the status, the plan time [s] and T* of ``default`` and ``cold`` against
 ``paper_chain`` [%]. Figure ``steep_lines.png``: the mean of those two ratios per elevation.
+All three keep the middle interval a true cruise (``free_middle=False``): the rule chooses
+between starts, and the free-middle re-solve that follows in a default plan would add a
+scatter of its own (local optima of up to a few 0.01 %: the quick case at -80 deg, re-solved
+with the middle free after each chain, ended 0.036 % slower after the default chain).
 """
 
 from __future__ import annotations
@@ -25,7 +29,8 @@ from ..model import Cylinder, Task
 from ..planners.optimal import steep_line
 from .table import ResultTable, change_pct, run_cases
 
-VARIANTS = {"default": {}, "paper_chain": {"steep_cold_start": False}, "cold": {"warm_start": "cold"}}
+VARIANTS = {"default": {"free_middle": False}, "paper_chain": {"steep_cold_start": False, "free_middle": False},
+            "cold": {"warm_start": "cold", "free_middle": False}}
 #: (radius [m], height [m], line length [m]) of the objects and lines
 OBJECTS = ((0.004, 0.2, 0.4), (0.006, 0.25, 0.4), (0.009, 0.2, 0.4), (0.006, 0.2, 0.8), (0.003, 0.2, 0.5),
            (0.008, 0.2, 0.5))

@@ -44,6 +44,15 @@ Procedure:
    in the tilted problem (start ``"level-tray optimum"``). If that does not converge either, the
    plan is returned as ``FEASIBLE`` (it passes the check) with ``info["not_optimal"]`` saying
    why, never as ``OPTIMAL``.
+6. **Free the middle.** The NLP's middle interval is a true cruise (zero acceleration and tilt
+   rates at its start, zero jerks, :meth:`toptray.ocp.TrayOCP.bounds`), a restriction: the
+   tray must stop rotating where the acceleration passes zero. The converged optimum (tilted)
+   is re-solved with the middle free, cut into :data:`FREE_MIDDLE_INTERVALS` intervals, from
+   that optimum (start ``"free middle"``, first try ``quasi-newton-near``), checked and
+   tightened as above; it replaces the true-cruise plan only if it converged, is faster and
+   passes the 1 kHz check (``info["middle"]``: ``free``, ``true_cruise_duration``,
+   ``intervals``, a ``note`` where it was kept). ``free_middle=False`` (CLI ``--true-cruise``)
+   skips it.
 
 The NLP's variables are scaled by the limits, except the angular accelerations, which IPOPT
 solves scale by the warm-start plan's peak (:class:`toptray.ocp.MotionScales`, with the
@@ -66,7 +75,7 @@ from ..compiled import CompileError
 from ..deadline import FORK_AVAILABLE, ForkedCall, usable_cores
 from ..errors import Infeasible, InvalidInput, SolverFailed
 from ..model import Task
-from ..ocp import ACCEPTABLE_STATUS, ATTEMPTS, NX, MotionScales, get_ocp
+from ..ocp import ACCEPTABLE_STATUS, ATTEMPTS, NX, MotionScales, _chain_step, get_ocp
 from ..piecewise import JerkSegments
 from .paper import plan_paper
 from .scurve_planner import level_tray_limits, plan_scurve, trajectory_for
@@ -276,13 +285,17 @@ def _vertical_line(task, scurve_plan, ocp, solver):
 
 
 def _solve_from(task, ocp, start_name, ref_traj, ref_info, tilt, roll, max_rounds, budget, initial=None, exempt=False,
-                multipliers=None, exact_only=False):
+                multipliers=None, exact_only=False, free_middle=False, tightened_bounds=None, first_attempt=None):
     """One solve (with its tightening rounds, none begun once the :class:`Budget` is spent) from
     the given start, or from ``initial`` = (w0, h_ref, scale, ramp_max) of an earlier solve, with that
     solve's ``multipliers`` (lam_x, lam_g) if given (IPOPT's primal-dual warm start, then the
     tries of :data:`toptray.ocp.ATTEMPTS` should it fail); returns (traj, sol, rounds, margin,
     limits, (h_ref, scale, ramp_max)); ``exempt``: only the time limit counts; ``exact_only``: None
-    unless the start is a level-tray S-curve carried exactly by the mesh (EXACT_START).
+    unless the start is a level-tray S-curve carried exactly by the mesh (EXACT_START);
+    ``free_middle``: the middle interval free instead of a true cruise
+    (:meth:`toptray.ocp.TrayOCP.bounds`); ``tightened_bounds``: the (margin, limits) to begin
+    with instead of the task's (those an earlier solve from ``initial`` was tightened to);
+    ``first_attempt``: the first try (then those of ATTEMPTS) instead of ATTEMPTS' first.
     """
     N = ocp.N
 
@@ -319,11 +332,11 @@ def _solve_from(task, ocp, start_name, ref_traj, ref_info, tilt, roll, max_round
         scale = None if (start_name == "cold" or ocp.solver_name != "ipopt") else MotionScales.from_plan(
             ref_traj.progress, ref_traj.lean if tilt else None, task.limits)
         w0 = ocp.pack(X0, U0)
-    margin, limits = task.margin, task.limits
+    margin, limits = (task.margin, task.limits) if tightened_bounds is None else tightened_bounds
     rounds, traj, sol, lam = [], None, None, (None, None)
     for rnd in range(max_rounds + 1):
         params = ocp.params(task, margin, limits, h_ref, scale)
-        lbx, ubx = ocp.bounds(task, limits, tilt=tilt, roll=roll, ramp_max=ramp_max)
+        lbx, ubx = ocp.bounds(task, limits, tilt=tilt, roll=roll, ramp_max=ramp_max, free_middle=free_middle)
         def solve(attempt, multipliers=(None, None), guess=None, label=None):
             sol = ocp.solve(params, lbx, ubx, w0 if guess is None else guess, *multipliers, attempt=attempt,
                             time_left=budget.time_left)
@@ -354,6 +367,9 @@ def _solve_from(task, ocp, start_name, ref_traj, ref_info, tilt, roll, max_round
             pending = tries  # (only if it failed)
         elif rnd == 0 and multipliers is not None and ocp.solver_name == "ipopt":
             sol = solve("newton", multipliers)
+            pending = tries
+        elif rnd == 0 and first_attempt is not None and ocp.solver_name == "ipopt":
+            sol = solve(first_attempt)
             pending = tries
         else:
             sol = solve(tries[0], lam)
@@ -443,6 +459,7 @@ def plan_optimal(
     level_start: bool = True,
     speculate: bool = False,
     compile: bool | None = None,
+    free_middle: bool = True,
 ):
     """The time-optimal plan on the mesh of N intervals per phase (see the module docstring).
 
@@ -463,7 +480,13 @@ def plan_optimal(
     (:data:`toptray.ocp.COMPILED_TRAY_FUNCTIONS`; compiled into the cache on first use, about
     2.5 s); None (default): the compiled code if its libraries are in the cache, else CasADi's
     evaluation; False: CasADi's only. The same values bit for bit either way, so the same plan;
-    ``info["derivatives"]`` says which ("compiled" or "sx")."""
+    ``info["derivatives"]`` says which ("compiled" or "sx"). ``free_middle``: re-solve the
+    converged tilted optimum with the middle interval free instead of a true cruise (step 6 of
+    the module docstring). Measured on 21 lines and objects (:data:`FREE_MIDDLE_INTERVALS`): 0.21 %
+    shorter plans on average, faster on 20 of 21 (the 0.2 m lines by up to 1.1 %, the paper's
+    experiment by 0.10 %), for 125 % more iterations (the paper's experiment 26 + 83); the free
+    problem solved from the analytic plans' warm start instead ends in worse local optima on long
+    lines (one free middle interval: the paper's experiment +0.39 %, 0.8 m at +28.6 deg +2.6 %)."""
     options.choice("solver", solver, ("ipopt", "fatrop"))
     options.choice("warm start", warm_start, ("paper", "scurve", "cold"))
     N, interior = options.integer("mesh size N", N, 2), options.integer("interior points", interior, 0)
@@ -473,10 +496,12 @@ def plan_optimal(
     tilt, roll, refine = (options.flag(n, v) for n, v in (("tilt", tilt), ("roll", roll), ("refine", refine)))
     steep_cold_start = options.flag("steep cold start", steep_cold_start)
     level_start, speculate = options.flag("level start", level_start), options.flag("speculate", speculate)
+    free_middle = options.flag("free middle", free_middle)
     derivatives = "cached" if compile is None else ("compiled" if options.flag("compile", compile) else "sx")
     t0 = time.monotonic()
     traj, info, slower = _plan_on_mesh(task, N, interior, solver, warm_start, tilt, roll, max_rounds, time_limit,
-                                       iteration_budget, steep_cold_start, level_start, speculate, derivatives)
+                                       iteration_budget, steep_cold_start, level_start, speculate, derivatives,
+                                       free_middle)
     for r in info["rounds"]:
         r["N"] = N
     time_left, iterations_left = time_limit - (time.monotonic() - t0), iteration_budget - info["iterations"]
@@ -485,7 +510,7 @@ def plan_optimal(
     try:
         fine_traj, fine, fine_slower = _plan_on_mesh(task, 2 * N, interior, solver, warm_start, tilt, roll, max_rounds,
                                                      time_left, iterations_left, steep_cold_start, level_start,
-                                                     speculate, derivatives)
+                                                     speculate, derivatives, free_middle)
     except Infeasible:
         fine_traj, fine, fine_slower = None, None, True
     if fine is not None:
@@ -511,9 +536,92 @@ def plan_optimal(
     return fine_traj, fine
 
 
+#: name of the start that re-solves the optimum with its middle interval free
+FREE_MIDDLE_START = "free middle"
+#: intervals of the free middle (the true cruise is one interval, checked exactly at one point;
+#: free, its contact conditions are checked at the nodes and interior points, which one long
+#: interval resolves poorly: its 1 kHz excess then tightens the margin of the whole plan).
+#: Measured on 21 lines and objects, from the true-cruise optimum, with the limits as the units
+#: of the scaled variables (before FREE_MIDDLE_SCALES; IPOPT iterations of the free-middle
+#: solves in all, against 2488 for the true-cruise plans): 6 intervals: 0.186 % faster on average, on 16 of 21,
+#: with 2150 iterations; 8: 0.196 %, 17 of 21, 1973 iterations; 12: 0.215 %, 19 of 21, 2534.
+#: The paper's experiment with 1 interval: re-solved tightened to 1.3279 s, 4.6 % slower than
+#: the true cruise (which was kept); with 4: a contact excess of 2.3 % at 1 kHz, re-solved
+#: tightened 0.2 % slower (kept); with 8: 1.2681 s, 0.14 % faster, no excess
+FREE_MIDDLE_INTERVALS = 8
+
+#: the units of the free-middle solve's scaled variables: all six peaks of the true-cruise
+#: optimum it starts from (:meth:`toptray.ocp.MotionScales.from_plan`), not the limits, so that
+#: a limit that does not bind does not change the plan. Measured: the paper's experiment with
+#: the acceleration limit halved and doubled (it binds neither way) 1.26820 and 1.26813 s; with
+#: the limits as units (as the first solve) 1.26813 and 1.26968 s. On the 21 lines of
+#: FREE_MIDDLE_INTERVALS: 0.210 % faster on average, on 20 of 21, with 3099 iterations, against
+#: 0.196 %, 17 of 21, 1973 iterations with the limits as units
+FREE_MIDDLE_SCALES = ("v", "a", "j", "w", "alpha", "jr")
+
+
+def split_middle(ocp, ocp_split, w: np.ndarray) -> np.ndarray:
+    """The stage-wise vector ``w`` of ``ocp`` (one middle interval) on the mesh of ``ocp_split``
+    (the same but ``ocp_split.middle`` middle intervals): the middle interval cut into equal
+    parts, the states at the cuts integrated exactly with its jerks; the same trajectory."""
+    X, U = w[ocp._xi], w[ocp._ui]
+    c, M = ocp.blocks.index("cruise"), ocp_split.middle
+    h = X[c, NX] / M
+    cuts = np.array([np.concatenate([_chain_step(X[c, :NX], U[c, :3], i * h), [h]]) for i in range(M)])
+    Xs = np.vstack([X[:c], cuts, X[c + 1:]])
+    Ui = np.tile(U[c], (M, 1))
+    Ui[:, 3] = 0.0
+    Ui[-1, 3] = X[c + 1, NX] - h
+    Us = np.vstack([U[:c], Ui, U[c + 1:]])
+    Us[c - 1, 3] = h - X[c - 1, NX]
+    return ocp_split.pack(Xs, Us)
+
+
+def _free_the_middle(task, ocp, roll, max_rounds, budget, best, unit, all_rounds, derivatives):
+    """The converged optimum ``best`` (a tuple of :func:`_plan_on_mesh`), re-solved with the
+    middle free instead of a true cruise (``free_middle`` of :meth:`toptray.ocp.TrayOCP.bounds`),
+    cut into :data:`FREE_MIDDLE_INTERVALS` intervals, from its solution and the margin and limits
+    it was tightened to (then checked at 1 kHz and tightened as every solve); the rounds are
+    appended to ``all_rounds``. Returns (the faster of the two, the ``info["middle"]`` record,
+    the NLP of the returned plan).
+
+    Why a second solve rather than the free middle from the start: from the analytic plans'
+    warm start (which have a true cruise) the free problem ends in worse local optima on long
+    lines (see :func:`plan_optimal`); from the true-cruise optimum, a feasible point of the
+    free problem, it cannot end slower than that optimum unless it fails, and then the
+    true-cruise optimum is kept."""
+    traj0 = best[0]
+    record = {"free": False, "true_cruise_duration": traj0.duration, "intervals": FREE_MIDDLE_INTERVALS}
+    if budget.spent:
+        record["note"] = "not run: budget spent"
+        return best, record, ocp
+    ocp_free = get_ocp(ocp.N, ocp.interior, ocp.solver_name, (), derivatives, FREE_MIDDLE_INTERVALS)
+    w0 = split_middle(ocp, ocp_free, best[1].w)
+    # the units of the scaled variables: the true-cruise optimum's peaks (FREE_MIDDLE_SCALES)
+    h_ref, _, ramp_max = unit
+    scale = MotionScales.from_plan(traj0.progress, traj0.lean, task.limits, quantities=FREE_MIDDLE_SCALES)
+    traj, sol, rounds, margin, limits, _ = _solve_from(task, ocp_free, FREE_MIDDLE_START, None, None, True, roll,
+                                                       max_rounds, budget, initial=(w0, h_ref, scale, ramp_max), free_middle=True,
+                                                       tightened_bounds=(best[3], best[4]),
+                                                       first_attempt="quasi-newton-near")
+    all_rounds += rounds
+    if traj is None or not rounds[-1]["success"]:
+        record["note"] = f"the free-middle solve did not converge ({rounds[-1]['status']}): the true-cruise optimum kept"
+        return best, record, ocp
+    if traj.duration >= traj0.duration:
+        record["note"] = f"the free-middle optimum ({traj.duration:.6f} s) was not faster: the true-cruise optimum kept"
+        return best, record, ocp
+    if not check_samples(traj.sample_1khz(), task).passed:
+        record["note"] = "the free-middle optimum did not pass the 1 kHz check: the true-cruise optimum kept"
+        return best, record, ocp
+    record["free"] = True
+    return (traj, sol, rounds, margin, limits, None), record, ocp_free
+
+
 def _plan_on_mesh(task: Task, N: int, interior: int, solver: str, warm_start: str, tilt: bool, roll: bool,
                   max_rounds: int, time_limit: float, iteration_budget: int, steep_cold_start: bool = True,
-                  level_start: bool = True, speculate: bool = False, derivatives: str = "cached"):
+                  level_start: bool = True, speculate: bool = False, derivatives: str = "cached",
+                  free_middle: bool = True):
     """:func:`plan_optimal` on one mesh (its options checked there): (trajectory, info, slower
     than the analytic bar)."""
     budget = Budget(time_limit, iteration_budget)
@@ -605,7 +713,7 @@ def _plan_on_mesh(task: Task, N: int, interior: int, solver: str, warm_start: st
             # (after a converged optimum within the tolerance, a level-tray optimum the tilted
             # re-solve did not confirm does not replace it)
             if ok and (best is None or traj.duration < best[0].duration) and not (within and unconfirmed is not None):
-                best = (traj, sol, rounds, margin, limits, unconfirmed)
+                best, best_unit = (traj, sol, rounds, margin, limits, unconfirmed), unit
             if traj is not None:
                 last_usable = (traj, sol, rounds, margin, limits, None)
             # (on a steep line not before the cold start)
@@ -615,6 +723,10 @@ def _plan_on_mesh(task: Task, N: int, interior: int, solver: str, warm_start: st
     finally:
         if spec is not None:
             spec.cancel()
+    middle = {"free": False}
+    if free_middle and tilt and best is not None and best[5] is None and best[2][-1]["success"]:
+        best, middle, ocp = _free_the_middle(task, ocp, roll, max_rounds, budget, best, best_unit, all_rounds,
+                                             derivatives if solver == "ipopt" else "sx")
     if best is None:
         # no start converged: keep the last finite iterate for inspection (a later start that
         # crashed or ran out of time gave none)
@@ -642,6 +754,7 @@ def _plan_on_mesh(task: Task, N: int, interior: int, solver: str, warm_start: st
         "tilt": tilt,
         "roll": roll,
         "max_roll_deg": float(np.degrees(np.max(np.abs(sol.X[:, 6])))) if sol is not None else None,
+        "middle": middle,
     }
     if traj is None:
         raise SolverFailed(f"the solver failed ({info['return_status']}) without a usable iterate", info)

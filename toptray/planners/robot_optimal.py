@@ -125,6 +125,12 @@ ROBOT_TIME_LIMIT = 600.0
 MIN_TRAY_TIME_LIMIT = 1e-3
 
 
+#: the tray-level plans of the warm start keep their middle interval a true cruise
+#: (``plan_optimal(free_middle=False)``): they are only guesses, the robot NLP's middle
+#: intervals are free anyway, and the free-middle re-solve would add its iterations to every plan
+WARM_START_FREE_MIDDLE = False
+
+
 def _tray_time_limit(budget: Budget) -> float:
     """Time limit [s] of a tray-level plan inside a robot plan: what is left of the robot
     plan's, at most the tray-level planner's own default."""
@@ -353,7 +359,7 @@ def _reference_for_robot(rob, task, q0, tray_traj, N, n_cruise, interior, solver
             tray_traj, replan_info = plan_optimal(task.replace(limits=lim), N=N, interior=interior, solver=solver,
                                         warm_start=warm_start, refine=False, time_limit=_tray_time_limit(budget),
                                         steep_cold_start=STEEP_COLD_START, level_start=REPLAN_LEVEL_START,
-                                        speculate=SPECULATE_REPLANS, compile=compile)
+                                        speculate=SPECULATE_REPLANS, compile=compile, free_middle=WARM_START_FREE_MIDDLE)
         except Infeasible:
             break
         converged = replan_info.get("converged", True)
@@ -430,7 +436,7 @@ def _start_guess(ocp, rob, task, q0, N, n_cruise, interior, solver, start, budge
     :func:`_reference_for_robot`, as a stage-wise vector with its time unit and ramp bound."""
     tray_traj, tray_info = plan_optimal(task, N=N, interior=interior, solver=solver, warm_start=start,
                                         refine=False, time_limit=_tray_time_limit(budget), steep_cold_start=STEEP_COLD_START,
-                                        compile=compile)
+                                        compile=compile, free_middle=WARM_START_FREE_MIDDLE)
     guess = _reference_for_robot(rob, task, q0, tray_traj, N, n_cruise, interior, solver, start, budget,
                                  compile=compile, tray_info=tray_info)
     durations, layout_ok, (Q, DQ, DDQ, jerk), guess_limits = guess
