@@ -107,6 +107,33 @@ def test_default_is_the_paper_experiment_with_summary(capsys, tmp_path):
     assert (tmp_path / "p.png").stat().st_size > 10_000
 
 
+def test_the_summary_says_what_the_middle_is_and_true_cruise_keeps_it(capsys):
+    """The summary's "middle" line: the free-middle plan against the true-cruise optimum, the
+    duration and the percentage the same as the JSON's (printed to 4 and 2 decimals);
+    --true-cruise: no free-middle solve, info["middle"] says so and the summary has no such
+    line."""
+    code, out, err = run(["plan", "--json"], capsys)
+    assert code == 0, err
+    obj = json.loads(out)
+    mid = obj["info"]["middle"]
+    code, out, err = run(["plan"], capsys)
+    assert code == 0, err
+    (line,) = [x for x in out.splitlines() if x.startswith("  middle")]
+    T0 = mid["true_cruise_duration"]
+    if mid["free"]:
+        assert f"{100 * (obj['duration'] / T0 - 1):+.2f} % against the true cruise ({T0:.4f} s)" in line
+    else:
+        assert "a true cruise" in line and f"({T0:.4f} s)" in line
+    code, out, err = run(["plan", "--true-cruise", "--json"], capsys)
+    assert code == 0, err
+    obj = json.loads(out)
+    assert obj["info"]["middle"] == {"free": False} and obj["check_passed"]
+    assert all(r["start"] != "free middle" for r in obj["info"]["rounds"])
+    assert obj["duration"] == pytest.approx(T0, rel=1e-12)  # (the same solve: rounding only)
+    code, out, err = run(["plan", "--true-cruise"], capsys)
+    assert code == 0 and "  middle" not in out
+
+
 def test_check_command(tmp_path, capsys):
     f = tmp_path / "a.csv"
     assert run(["plan", "--out", str(f), "--json"], capsys)[0] == 0

@@ -241,6 +241,12 @@ def _summary(task: Task, result, baselines, n_samples: int) -> str:
             f"  solver    {i['solver']} {i['return_status']}, {i['iterations']} iterations, {i['n_variables']} variables, "
             f"{len(i['rounds'])} solve(s); planned with margin {i['planning_margin']:.2e}"
         )
+        mid = i.get("middle")
+        if mid and "true_cruise_duration" in mid:
+            T0 = mid["true_cruise_duration"]
+            how = (f"free ({mid['intervals']} intervals): {100 * (result.duration / T0 - 1):+.2f} % against the true cruise"
+                   if mid["free"] else f"a true cruise; {mid.get('note', '')}")
+            lines.append(f"  middle    {how} ({T0:.4f} s)")
     if "robot" in result.info:
         i = result.info
         T0 = i["tray_level_duration"]
