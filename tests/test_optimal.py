@@ -657,7 +657,8 @@ def test_the_middle_cut_into_intervals_is_the_same_trajectory():
     encodes are the same functions of time at 1000 points. The tolerances are rounding: states
     of size <= 1 summed over 40 intervals (1e-12)."""
     from toptray.piecewise import JerkSegments
-    from toptray.planners.optimal import FREE_MIDDLE_INTERVALS, split_middle
+    from toptray.ocp import split_middle
+    from toptray.planners.optimal import FREE_MIDDLE_INTERVALS
 
     ocp, ocp_split = get_ocp(6), get_ocp(6, middle=FREE_MIDDLE_INTERVALS)
     rng = np.random.default_rng(7)
@@ -744,3 +745,31 @@ def test_the_free_middle_plan_need_not_stop_the_tray_turning_and_is_faster():
 
     assert nearest_rest(true.trajectory) <= bound
     assert nearest_rest(free.trajectory) > 20 * bound
+
+
+def test_a_free_middle_solve_that_fails_keeps_the_true_cruise_optimum_and_says_why(monkeypatch):
+    """Every solve of the free-middle NLP made to report failure: the plan is the true-cruise
+    optimum (the same as with free_middle=False, rounding only), still optimal, its record
+    names the failure, and the failed rounds are listed and counted."""
+    from dataclasses import replace
+
+    import toptray.ocp as ocp_mod
+
+    real = ocp_mod.TrayOCP.solve
+
+    def failing(self, *args, **kwargs):
+        sol = real(self, *args, **kwargs)
+        return replace(sol, success=False, return_status="Forced_Failure") if self.middle > 1 else sol
+
+    monkeypatch.setattr(ocp_mod.TrayOCP, "solve", failing)
+    res = plan(paper_task(), "optimal")
+    monkeypatch.undo()
+    assert res.status is Status.OPTIMAL and res.check.passed
+    mid = res.info["middle"]
+    assert mid["free"] is False and "did not converge (Forced_Failure)" in mid["note"]
+    assert res.duration == pytest.approx(plan(paper_task(), "optimal", free_middle=False).duration, rel=1e-12)
+    assert mid["true_cruise_duration"] == res.duration
+    free = [r for r in res.info["rounds"] if r["start"] == "free middle"]
+    assert free and not any(r["success"] for r in free)
+    assert res.info["iterations"] == sum(r["iterations"] for r in res.info["rounds"])
+    assert res.info["mesh_intervals"] == get_ocp(DEFAULT_N).K  # (the true-cruise NLP's)

@@ -778,6 +778,23 @@ class TrayOCP:
         )
 
 
+def split_middle(ocp, ocp_split, w: np.ndarray) -> np.ndarray:
+    """The stage-wise vector ``w`` of ``ocp`` (one middle interval) on the mesh of ``ocp_split``
+    (the same but ``ocp_split.middle`` middle intervals): the middle interval cut into equal
+    parts, the states at the cuts integrated exactly with its jerks; the same trajectory."""
+    X, U = w[ocp._xi], w[ocp._ui]
+    c, M = ocp.blocks.index("cruise"), ocp_split.middle
+    h = X[c, NX] / M
+    cuts = np.array([np.concatenate([_chain_step(X[c, :NX], U[c, :3], i * h), [h]]) for i in range(M)])
+    Xs = np.vstack([X[:c], cuts, X[c + 1:]])
+    Ui = np.tile(U[c], (M, 1))
+    Ui[:, 3] = 0.0
+    Ui[-1, 3] = X[c + 1, NX] - h
+    Us = np.vstack([U[:c], Ui, U[c + 1:]])
+    Us[c - 1, 3] = h - X[c - 1, NX]
+    return ocp_split.pack(Xs, Us)
+
+
 #: the tray-level stage functions evaluated as compiled code (:mod:`toptray.compiled`) with
 #: derivatives "compiled" or "cached": the stage Hessian and Jacobian, and the gaps' and path
 #: rows' values. One set per number of interior points serves every mesh size N (compiling it

@@ -75,7 +75,7 @@ from ..compiled import CompileError
 from ..deadline import FORK_AVAILABLE, ForkedCall, usable_cores
 from ..errors import Infeasible, InvalidInput, SolverFailed
 from ..model import Task
-from ..ocp import ACCEPTABLE_STATUS, ATTEMPTS, NX, MotionScales, _chain_step, get_ocp
+from ..ocp import ACCEPTABLE_STATUS, ATTEMPTS, NX, MotionScales, get_ocp, split_middle
 from ..piecewise import JerkSegments
 from .paper import plan_paper
 from .scurve_planner import level_tray_limits, plan_scurve, trajectory_for
@@ -543,8 +543,9 @@ FREE_MIDDLE_START = "free middle"
 #: interval resolves poorly: its 1 kHz excess then tightens the margin of the whole plan).
 #: Measured on 21 lines and objects, from the true-cruise optimum, with the limits as the units
 #: of the scaled variables (before FREE_MIDDLE_SCALES; IPOPT iterations of the free-middle
-#: solves in all, against 2488 for the true-cruise plans): 6 intervals: 0.186 % faster on average, on 16 of 21,
-#: with 2150 iterations; 8: 0.196 %, 17 of 21, 1973 iterations; 12: 0.215 %, 19 of 21, 2534.
+#: solves in all, against 2488 for the true-cruise plans): 6 intervals: 0.186 % faster on
+#: average, on 16 of 21, with 2150 iterations; 8: 0.196 %, 17 of 21, 1973 iterations; 12:
+#: 0.215 %, 19 of 21, 2534.
 #: The paper's experiment with 1 interval: re-solved tightened to 1.3279 s, 4.6 % slower than
 #: the true cruise (which was kept); with 4: a contact excess of 2.3 % at 1 kHz, re-solved
 #: tightened 0.2 % slower (kept); with 8: 1.2681 s, 0.14 % faster, no excess
@@ -558,23 +559,6 @@ FREE_MIDDLE_INTERVALS = 8
 #: FREE_MIDDLE_INTERVALS: 0.210 % faster on average, on 20 of 21, with 3099 iterations, against
 #: 0.196 %, 17 of 21, 1973 iterations with the limits as units
 FREE_MIDDLE_SCALES = ("v", "a", "j", "w", "alpha", "jr")
-
-
-def split_middle(ocp, ocp_split, w: np.ndarray) -> np.ndarray:
-    """The stage-wise vector ``w`` of ``ocp`` (one middle interval) on the mesh of ``ocp_split``
-    (the same but ``ocp_split.middle`` middle intervals): the middle interval cut into equal
-    parts, the states at the cuts integrated exactly with its jerks; the same trajectory."""
-    X, U = w[ocp._xi], w[ocp._ui]
-    c, M = ocp.blocks.index("cruise"), ocp_split.middle
-    h = X[c, NX] / M
-    cuts = np.array([np.concatenate([_chain_step(X[c, :NX], U[c, :3], i * h), [h]]) for i in range(M)])
-    Xs = np.vstack([X[:c], cuts, X[c + 1:]])
-    Ui = np.tile(U[c], (M, 1))
-    Ui[:, 3] = 0.0
-    Ui[-1, 3] = X[c + 1, NX] - h
-    Us = np.vstack([U[:c], Ui, U[c + 1:]])
-    Us[c - 1, 3] = h - X[c - 1, NX]
-    return ocp_split.pack(Xs, Us)
 
 
 def _free_the_middle(task, ocp, roll, max_rounds, budget, best, unit, all_rounds, derivatives):
@@ -600,10 +584,10 @@ def _free_the_middle(task, ocp, roll, max_rounds, budget, best, unit, all_rounds
     # the units of the scaled variables: the true-cruise optimum's peaks (FREE_MIDDLE_SCALES)
     h_ref, _, ramp_max = unit
     scale = MotionScales.from_plan(traj0.progress, traj0.lean, task.limits, quantities=FREE_MIDDLE_SCALES)
-    traj, sol, rounds, margin, limits, _ = _solve_from(task, ocp_free, FREE_MIDDLE_START, None, None, True, roll,
-                                                       max_rounds, budget, initial=(w0, h_ref, scale, ramp_max), free_middle=True,
-                                                       tightened_bounds=(best[3], best[4]),
-                                                       first_attempt="quasi-newton-near")
+    traj, sol, rounds, margin, limits, _ = _solve_from(
+        task, ocp_free, FREE_MIDDLE_START, None, None, True, roll, max_rounds, budget,
+        initial=(w0, h_ref, scale, ramp_max), free_middle=True, tightened_bounds=(best[3], best[4]),
+        first_attempt="quasi-newton-near")
     all_rounds += rounds
     if traj is None or not rounds[-1]["success"]:
         record["note"] = f"the free-middle solve did not converge ({rounds[-1]['status']}): the true-cruise optimum kept"
