@@ -9,8 +9,9 @@
    with the stage derivatives evaluated by CasADi (``compile=False``) and compiled
    (``compile=True``; the first build compiles unless the cache has them), the two variants'
    plans made in turn, and their ratios.
-2. Four lines: robot T* next to the tray-level T* (same mesh size), how much slower, and the
-   constraints that bind (1 kHz ratio to the limit >= 0.999).
+2. Four lines: robot T* next to the tray-level T* of its warm start (the same mesh size, the
+   middle a true cruise) and the default tray-level plan (N = 15, the middle free), how much
+   slower, and the constraints that bind (1 kHz ratio to the limit >= 0.999).
 3. Cost of one call of the NLP's Hessian and Jacobian: assembled from per-stage functions
    (evaluated by CasADi; and compiled) against CasADi's derivatives of the whole NLP graph, medians over repeats at a
    seeded random point (the evaluation of the expression graphs does not depend on the values),
@@ -72,8 +73,9 @@ def main(argv=None) -> int:
     (nlp_vm, whole_vm), (nlp_c, whole_c) = medians[False], medians[True]
     print(f"   compiled against CasADi's evaluation, this run: NLP {nlp_c / nlp_vm:.2f}, whole plan {whole_c / whole_vm:.2f}")
 
-    print("\n2. robot against tray-level optimum (N = 6 both)")
-    print(f"   {'line':30s} {'tray T*':>8s} {'robot T*':>9s} {'slower':>7s}  status    binds")
+    print("\n2. robot against tray-level optimum (N = 6 both, the tray-level middle a true cruise: the warm start; "
+          "default: the tray-level default plan, N = 15, middle free)")
+    print(f"   {'line':30s} {'tray T*':>8s} {'robot T*':>9s} {'slower':>7s} {'default':>8s} {'slower':>7s}  status    binds")
     for name, delta in LINES.items():
         if args.quick and not name.startswith("paper"):
             continue
@@ -84,8 +86,9 @@ def main(argv=None) -> int:
         if not r.ok:
             print(f"   {name:30s} {'':8s} {'':9s} {'':7s}  {r.status.value:9s} {r.message[:100]}")
             continue
-        T0 = r.info["tray_level_duration"]
-        print(f"   {name:30s} {T0:8.4f} {r.duration:9.4f} {100 * (r.duration / T0 - 1):+6.1f}%  {r.status.value:9s} "
+        T0, Td = r.info["tray_level_duration"], plan(line, "optimal").duration
+        print(f"   {name:30s} {T0:8.4f} {r.duration:9.4f} {100 * (r.duration / T0 - 1):+6.1f}% {Td:8.4f} "
+              f"{100 * (r.duration / Td - 1):+6.1f}%  {r.status.value:9s} "
               f"{', '.join(binding_constraints(r.check.metrics, line)) or 'none'}  ({dt:.0f} s)")
 
     print(f"\n3. one call of the derivatives, paper experiment (median of {max(reps, 5) * 4})")
