@@ -252,7 +252,8 @@ def _summary(task: Task, result, baselines, n_samples: int) -> str:
         T0 = i["tray_level_duration"]
         lines.append(
             f"  robot     Panda from q0 = {np.round(i['start_q'], 3).tolist()}, R starts at {np.round(i['start'], 3).tolist()} m; "
-            f"tray-level optimum {T0:.4f} s (robot {100 * (result.duration / T0 - 1):+.1f} %)"
+            f"tray-level optimum of the warm start (its mesh, the middle a true cruise) {T0:.4f} s "
+            f"(robot {100 * (result.duration / T0 - 1):+.1f} %)"
         )
         lines.append(
             "  joints    max |dq|/limit {:.3f}, |ddq| {:.3f}, |tau| {:.3f}, |dtau/dt| {:.3f}; closest to a position limit {:.3f} rad".format(
