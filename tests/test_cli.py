@@ -63,7 +63,7 @@ def test_optimal_json_and_csv(delta, tmp_path, capsys):
     # the planner's own acceptance (optimal.TIGHTEN_TARGET): a plan above it is tightened and
     # re-solved (these lines measured 0.99971, 0.99971 and 0 on the vertical line)
     assert obj["max_cop_ratio"] <= 1 + 1e-6
-    assert {"iterations", "n_variables", "return_status", "nlp_residuals"} <= obj["info"].keys()
+    assert {"iterations", "n_variables", "return_status", "nlp_residuals", "middle"} <= obj["info"].keys()
     assert obj["info"]["converged"] is True
     assert check_csv(out_csv, Task(np.array(delta), Cylinder(0.008, 0.2))).passed
 

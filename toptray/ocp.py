@@ -23,7 +23,9 @@ condition reduces to the continuity of these cubics at the nodes, which is what 
 (``x_{k+1} = F(x_k, j_k, h_k)``, exact). The free interval lengths are what makes the
 time-optimal structure representable: the optimal jerk is bang-bang with switching times that
 no fixed grid hits (for the level tray the jerk phases last a_acc / j_max = 0.14 ms inside a
-1.5 s motion), and a cruise can be one long interval. The contact conditions (from
+1.5 s motion), and a cruise can be one long interval (the "cruise" block between the phases:
+``middle`` equal intervals, one by default, a true cruise unless :meth:`TrayOCP.bounds` frees
+it; :func:`split_middle` carries a solution onto more of them). The contact conditions (from
 :mod:`toptray.physics`, the same code evaluated on CasADi symbols: no lift, centre of pressure
 in the disc, friction cone, torsion), the angular limits (norms of omega, alpha and d alpha/dt)
 and the speed limit are imposed at every node and at ``interior`` equally spaced points inside
@@ -141,7 +143,8 @@ ATTEMPTS = {
 #: "quasi-newton-near" is the first try from a converged optimum of a relaxed problem (the
 #: free-middle re-solve, :func:`toptray.planners.optimal.plan_optimal`): IPOPT pushes the
 #: starting point only 1e-6 (relative) into its bounds instead of 1e-2, so the solve begins
-#: next to that optimum. Measured on 12 lines from the true-cruise optimum: with 1e-6 the
+#: next to that optimum. Measured on 12 lines from the true-cruise optimum (one free middle
+#: interval; the NLP optima, before the 1 kHz check): with 1e-6 the
 #: paper's experiment 74 iterations to -0.288 % (IPOPT's default push: 35 + 86 after a stall,
 #: to -0.121 %), 0.5 m at +28.6 deg -0.338 % (-0.143 %), 0.8 m at -28.6 deg -0.294 %
 #: (-0.218 %), the same optimum on the other 9; 1e-5 and 1e-7 were worse on 3 and 4 of them

@@ -278,7 +278,7 @@ def _vertical_line(task, scurve_plan, ocp, solver):
         "rounds": [], "starts": 0, "n_variables": ocp.n_variables, "n_constraints": ocp.ng,
         "mesh_intervals": ocp.K, "build_time": ocp.build_time, "derivatives": ocp.derivatives, "nlp_residuals": {},
         "planning_margin": task.margin, "warm_start": "none", "warm_start_duration": None,
-        "tilt": False, "roll": False, "max_roll_deg": 0.0,
+        "tilt": False, "roll": False, "max_roll_deg": 0.0, "middle": {"free": False},
         "note": "vertical line: tilting cannot help; the optimum is the exact level-tray S-curve",
     }
     return traj, info
