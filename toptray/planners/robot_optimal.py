@@ -127,7 +127,11 @@ MIN_TRAY_TIME_LIMIT = 1e-3
 
 #: the tray-level plans of the warm start keep their middle interval a true cruise
 #: (``plan_optimal(free_middle=False)``): they are only guesses, the robot NLP's middle
-#: intervals are free anyway, and the free-middle re-solve would add its iterations to every plan
+#: intervals are free anyway, and the free-middle re-solve would add its iterations to every
+#: plan. Measured with it on 6 lines (the 4 of bench_robot.py, (0.2, 0, 0), (0.3, 0, 0.1)):
+#: robot iterations 166 + 14 against 74 + 21 on the paper's experiment, T* +0.04 %; the 0.5 m x
+#: line's first solve at its 600-iteration cap, then 4 more solves, T* +0.7 % (62 s against 5 s);
+#: fewer iterations on 2 lines, the same T* within 0.2 % on the other 4
 WARM_START_FREE_MIDDLE = False
 
 
