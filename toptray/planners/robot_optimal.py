@@ -131,7 +131,7 @@ MIN_TRAY_TIME_LIMIT = 1e-3
 #: plan. Measured with it on 6 lines (the 4 of bench_robot.py, (0.2, 0, 0), (0.3, 0, 0.1)):
 #: robot iterations 166 + 14 against 74 + 21 on the paper's experiment, T* +0.04 %; the 0.5 m x
 #: line's first solve at its 600-iteration cap, then 4 more solves, T* +0.7 % (62 s against 5 s);
-#: fewer iterations on 2 lines, the same T* within 0.2 % on the other 4
+#: fewer iterations on 2 lines; on the other 4 T* within 0.21 % (the (0.3, 0, 0.1) line -0.21 %)
 WARM_START_FREE_MIDDLE = False
 
 
