@@ -253,6 +253,9 @@ def test_solver_failure_is_loud():
 def test_fatrop_solves_the_same_problem():
     res = plan(paper_task(), "optimal", solver="fatrop")
     assert res.status is Status.OPTIMAL, res.message
+    # (the free-middle re-solve is IPOPT's only: FREE_MIDDLE_SOLVERS)
+    assert res.info["middle"] == {"free": False, "note": "the free-middle re-solve is made with ipopt only"}
+    assert all(r["start"] != "free middle" for r in res.info["rounds"])
     ipopt = plan(paper_task(), "optimal")
     # different local solvers of a non-convex NLP: the same optimum to within 2 %
     assert res.duration == pytest.approx(ipopt.duration, rel=2e-2)

@@ -52,7 +52,7 @@ Procedure:
    tightened as above; it replaces the true-cruise plan only if it converged, is faster and
    passes the 1 kHz check (``info["middle"]``: ``free``, ``true_cruise_duration``,
    ``intervals``, a ``note`` where it was kept). ``free_middle=False`` (CLI ``--true-cruise``)
-   skips it.
+   skips it; so does fatrop (:data:`FREE_MIDDLE_SOLVERS`).
 
 The NLP's variables are scaled by the limits, except the angular accelerations, which IPOPT
 solves scale by the warm-start plan's peak (:class:`toptray.ocp.MotionScales`, with the
@@ -559,6 +559,11 @@ FREE_MIDDLE_INTERVALS = 8
 #: FREE_MIDDLE_INTERVALS: 0.210 % faster on average, on 20 of 21, with 3099 iterations, against
 #: 0.196 %, 17 of 21, 1973 iterations with the limits as units
 FREE_MIDDLE_SCALES = ("v", "a", "j", "w", "alpha", "jr")
+#: the solvers that make the free-middle re-solve. Not fatrop: measured on 4 lines from its
+#: own true-cruise optimum, its free-middle solve stopped at its 3000-iteration cap on the
+#: 0.2 m x and the 0.3 m y lines (28 and 44 s of plan instead of about 3 s), failed after 62
+#: iterations on the paper's experiment and converged on the 0.5 m x line only
+FREE_MIDDLE_SOLVERS = ("ipopt",)
 
 
 def _free_the_middle(task, ocp, roll, max_rounds, budget, best, unit, all_rounds, derivatives):
@@ -708,9 +713,11 @@ def _plan_on_mesh(task: Task, N: int, interior: int, solver: str, warm_start: st
         if spec is not None:
             spec.cancel()
     middle = {"free": False}
-    if free_middle and tilt and best is not None and best[5] is None and best[2][-1]["success"]:
+    if free_middle and tilt and solver not in FREE_MIDDLE_SOLVERS:
+        middle["note"] = f"the free-middle re-solve is made with {', '.join(FREE_MIDDLE_SOLVERS)} only"
+    elif free_middle and tilt and best is not None and best[5] is None and best[2][-1]["success"]:
         best, middle, ocp = _free_the_middle(task, ocp, roll, max_rounds, budget, best, best_unit, all_rounds,
-                                             derivatives if solver == "ipopt" else "sx")
+                                             derivatives)
     if best is None:
         # no start converged: keep the last finite iterate for inspection (a later start that
         # crashed or ran out of time gave none)
