@@ -126,8 +126,8 @@ def build_parser() -> argparse.ArgumentParser:
     g.add_argument("--no-tilt", action="store_true", help="keep the tray level (the optimum is then the exact S-curve)")
     g.add_argument("--true-cruise", action="store_true", dest="true_cruise",
                    help="keep the middle interval a true cruise (zero acceleration and tilt rates at its start, zero "
-                        "jerk): skips the re-solve with it free, which takes more iterations and shortens plans by up "
-                        "to about 1 %%")
+                        "jerk): skips the re-solve with it free, which about doubles the iterations and shortens plans by "
+                        "0.6 %% on average, up to about 5 %% on short lines")
     g.add_argument("--solver", choices=["ipopt", "fatrop"], default="ipopt", help="NLP solver (default ipopt)")
     g.add_argument("--warm-start", choices=["paper", "scurve", "cold"], default="paper", dest="warm_start",
                    help="initial guess (default paper; cold: a straight-line guess, for comparison)")
