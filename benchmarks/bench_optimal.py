@@ -9,7 +9,8 @@
    true cruise (``free_middle=False``, ``--true-cruise``), IPOPT cold, fatrop warm; medians
    over repeats (the variants' plans made in turn), ratio against the cold IPOPT solve measured
    in the same run. "NLP" is the solver's wall time summed over all solves; "plan" adds the
-   warm-start plan, the 1 kHz checks and the trajectory.
+   warm-start plan, the 1 kHz checks and the trajectory. The machine probe
+   (:mod:`toptray.bench.probe`) before and after says how fast the machine ran meanwhile.
 2. T* against the mesh size N (intervals per acceleration/deceleration phase), with the middle
    free (default) and a true cruise.
 3. The paper's figures: optimal at r = 4 mm against scurve at r = 3 mm (paper: 47.2 % for its
@@ -22,6 +23,7 @@ import argparse
 import sys
 
 from toptray import paper_task, plan
+from toptray.bench.probe import machine_probe
 from toptray.bench.solver import interleaved_plans
 from toptray.compiled import CompileError
 from toptray.ocp import get_ocp
@@ -53,7 +55,9 @@ def main(argv=None) -> int:
     print(f"1. solve time, paper experiment, N = 15 (median of {reps})")
     cold = None
     print(f"   {'variant':22s} {'NLP s':>8s} {'plan s':>8s} {'vs cold':>8s} {'iters':>6s} {'ms/it':>6s} {'vars':>5s}  T* [s]  status")
+    probe_before = machine_probe()
     timed = interleaved_plans(task, dict(keyed), reps)  # (the variants in turn: a drift of the machine weighs on all)
+    probe_after = machine_probe()
     for (key, _), (name, _) in zip(keyed, rows):
         res, t_nlp, t_tot = timed[key]
         cold = t_nlp if cold is None else cold
@@ -63,6 +67,8 @@ def main(argv=None) -> int:
               f"{res.info['n_variables']:5d}  {res.duration:.5f} {res.status.value} (middle: {middle})")
     print("   (ms/it: the NLP time over all solves divided by their iterations, fixed costs per solve included;\n"
           "    the 50 ms target at this cost would need at most 50 / (ms/it) iterations in all)")
+    print(f"   machine probe {probe_before:.2f} ms before, {probe_after:.2f} ms after these plans "
+          "(toptray.bench.probe: the same value, the same machine speed)")
 
     print("\n2. mesh convergence (IPOPT, warm)")
     Ns = (6, 10, 15) if args.quick else (6, 10, 15, 20, 30, 40)

@@ -16,6 +16,10 @@
    (evaluated by CasADi; and compiled) against CasADi's derivatives of the whole NLP graph, medians over repeats at a
    seeded random point (the evaluation of the expression graphs does not depend on the values),
    ratio in the same run.
+
+Section 1 prints the machine probe (:mod:`toptray.bench.probe`) before and after its plans:
+on the shared 2-vCPU machine the absolute times change by a factor of 2-2.5 with the
+machine's speed (the compiled robot Hessian most, the probe by about 1.4).
 """
 
 from __future__ import annotations
@@ -27,6 +31,7 @@ import time
 import numpy as np
 
 from toptray import plan
+from toptray.bench.probe import machine_probe
 from toptray.bench.solver import interleaved_plans, median_time
 from toptray.check import binding_constraints
 from toptray.model import PAPER_DELTA, Cylinder, Task
@@ -58,7 +63,9 @@ def main(argv=None) -> int:
         t0 = time.perf_counter()
         plan(task, "optimal", robot="panda", max_rounds=0, compile=compile_)  # build the NLP (not timed)
         builds[compile_] = time.perf_counter() - t0
+    probe_before = machine_probe()
     timed = interleaved_plans(task, {c: dict(robot="panda", compile=c) for c in (False, True)}, reps)
+    probe_after = machine_probe()
     medians = {}
     for compile_ in (False, True):
         r, t_nlp, t_total = timed[compile_]
@@ -72,6 +79,8 @@ def main(argv=None) -> int:
               f"kinematics: {i['kinematics_backend']}")
     (nlp_vm, whole_vm), (nlp_c, whole_c) = medians[False], medians[True]
     print(f"   compiled against CasADi's evaluation, this run: NLP {nlp_c / nlp_vm:.2f}, whole plan {whole_c / whole_vm:.2f}")
+    print(f"   machine probe {probe_before:.2f} ms before, {probe_after:.2f} ms after these plans "
+          "(toptray.bench.probe: the same value, the same machine speed)")
 
     print("\n2. robot against tray-level optimum (N = 6 both, the tray-level middle a true cruise: the warm start; "
           "default: the tray-level default plan, N = 15, middle free)")

@@ -58,7 +58,9 @@ def test_quick_bench_writes_tables_figures_meta_and_resumes(tmp_path, capsys):
     again = rows(out / "efficiency_map.csv")
     assert len(again) == 4 and len({(r["dx"], r["dz"]) for r in again}) == 4
     assert again[:3] == emap[:3]  # finished cases kept as they were
-    assert len(json.loads((out / "meta.json").read_text())["runs"]) == 2
+    runs = json.loads((out / "meta.json").read_text())["runs"]
+    assert len(runs) == 2
+    assert all(r["machine_probe_ms"] > 0 for r in runs)  # the machine's speed at each run's start
 
 
 def test_result_table_drops_a_partial_last_line(tmp_path):

@@ -12,7 +12,8 @@ done; a re-run skips the cases already in the file, so an interrupted run resume
 * ``steep_lines`` (:mod:`.steep`): the default plan, its start chain without the steep-line
   cold start and the cold start alone, over elevations 0-89 deg up and down.
 
-``meta.json`` records the versions, the machine and the settings of every run.
+``meta.json`` records the versions, the machine, its speed when the run started
+(:func:`toptray.bench.probe.machine_probe`) and the settings of every run.
 """
 
 from __future__ import annotations
@@ -49,11 +50,15 @@ def write_meta(out: str, quick: bool, suites) -> None:
     import casadi
     import pinocchio
 
+    from .probe import machine_probe
+
     meta = {
         "toptray": __import__("toptray").__version__, "python": sys.version.split()[0], "numpy": np.__version__,
         "casadi": casadi.__version__, "pinocchio": pinocchio.__version__, "platform": platform.platform(),
         "machine": platform.machine(), "cpus": os.cpu_count(), "quick": quick, "suites": list(suites),
         "started": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
+        # the machine's speed when the run started (toptray.bench.probe: the same value, the same speed)
+        "machine_probe_ms": machine_probe(),
     }
     try:
         import mujoco
