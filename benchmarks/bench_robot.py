@@ -11,7 +11,9 @@
    plans made in turn, and their ratios.
 2. Four lines: robot T* next to the tray-level T* of its warm start (the same mesh size, the
    middle a true cruise) and the default tray-level plan (N = 15, the middle free), how much
-   slower, and the constraints that bind (1 kHz ratio to the limit >= 0.999).
+   slower, and the constraints that bind (1 kHz ratio to the limit >= 0.999); and the robot plan
+   with the tray kept level (``tilt=False``, ``--no-tilt``) with how much shorter tilting makes
+   the robot's plan.
 3. Cost of one call of the NLP's Hessian and Jacobian: assembled from per-stage functions
    (evaluated by CasADi; and compiled) against CasADi's derivatives of the whole NLP graph, medians over repeats at a
    seeded random point (the evaluation of the expression graphs does not depend on the values),
@@ -83,8 +85,10 @@ def main(argv=None) -> int:
           "(toptray.bench.probe: the same value, the same machine speed)")
 
     print("\n2. robot against tray-level optimum (N = 6 both, the tray-level middle a true cruise: the warm start; "
-          "default: the tray-level default plan, N = 15, middle free)")
-    print(f"   {'line':30s} {'tray T*':>8s} {'robot T*':>9s} {'slower':>7s} {'default':>8s} {'slower':>7s}  status    binds")
+          "default: the tray-level default plan, N = 15, middle free); level: the robot plan with the tray kept level "
+          "(--no-tilt), and how much shorter tilting makes the robot plan")
+    print(f"   {'line':30s} {'tray T*':>8s} {'robot T*':>9s} {'slower':>7s} {'default':>8s} {'slower':>7s} {'level':>7s} "
+          f"{'tilting':>8s}  status    binds")
     for name, delta in LINES.items():
         if args.quick and not name.startswith("paper"):
             continue
@@ -96,8 +100,11 @@ def main(argv=None) -> int:
             print(f"   {name:30s} {'':8s} {'':9s} {'':7s}  {r.status.value:9s} {r.message[:100]}")
             continue
         T0, Td = r.info["tray_level_duration"], plan(line, "optimal").duration
+        lv = plan(line, "optimal", robot="panda", tilt=False)
+        level = (f"{lv.duration:7.4f} {100 * (1 - r.duration / lv.duration):7.1f}%" if lv.ok
+                 else f"{lv.status.value:>7s} {'':8s}")
         print(f"   {name:30s} {T0:8.4f} {r.duration:9.4f} {100 * (r.duration / T0 - 1):+6.1f}% {Td:8.4f} "
-              f"{100 * (r.duration / Td - 1):+6.1f}%  {r.status.value:9s} "
+              f"{100 * (r.duration / Td - 1):+6.1f}% {level}  {r.status.value:9s} "
               f"{', '.join(binding_constraints(r.check.metrics, line)) or 'none'}  ({dt:.0f} s)")
 
     print(f"\n3. one call of the derivatives, paper experiment (median of {max(reps, 5) * 4})")

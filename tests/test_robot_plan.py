@@ -97,7 +97,6 @@ def test_unreachable_line_exit_3_with_the_place(tmp_path, capsys):
         (["--robot", "panda", "--start-q", "0", "0", "0", "0", "0", "1", "0"], "q4 = 0.0000"),
         (["--robot", "panda", "--start-q", "0", "0", "0", "-1.5", "0", "1.5", "0.7"], "not level"),
         (["--robot", "panda", "--start", "0", "0", "0"], "--start does not apply"),
-        (["--robot", "panda", "--no-tilt"], "--no-tilt applies to tray-level plans"),
         (["--robot", "panda", "--true-cruise"], "--true-cruise applies to tray-level plans"),
         (["--robot", "kuka"], "invalid choice: 'kuka'"),
         (["--robot", "panda", "--tray-offset", "-0.1"], "tray offset must be in [0, 0.5] m, got -0.1"),
@@ -827,13 +826,60 @@ def test_a_converged_tray_plan_out_of_reach_is_still_infeasible(monkeypatch):
     assert res.status.value == "infeasible" and "inverse kinematics" in res.message
 
 
-def test_a_robot_plan_with_the_tray_kept_level_is_refused():
-    """The robot NLP has no level-tray form: ``tilt=False`` only steered the warm start, and the
-    plan tilted the tray anyway (4.7 deg on the paper's experiment). It is refused, naming it."""
-    from toptray.errors import InvalidInput
+#: largest tilt [deg] of a level-tray robot plan on its 1 kHz samples: the NLP holds the tray
+#: normal's horizontal components within LEVEL_BAND (1e-5, 0.0006 deg) at 3 points per interval,
+#: and between them the joint cubics keep it within a few times that (0.0009 deg measured on the
+#: paper's experiment); 0.01 deg, ten times that, still moves the paper cylinder's centre of
+#: pressure by only 0.2 % of its radius (h/2 tan(theta) / r)
+LEVEL_TILT_DEG = 0.01
 
-    with pytest.raises(InvalidInput, match="tilt=False applies to tray-level plans"):
-        plan(paper_task(), "optimal", robot="panda", tilt=False)
+
+def test_a_level_tray_robot_plan_keeps_the_tray_level_and_is_never_faster_than_the_s_curve(tmp_path, capsys):
+    """``--robot panda --no-tilt``: the arm keeps the tray level (``RobotOCP(level=True)``), the
+    robot's baseline without tray rotation. Judged on the exported CSV: the independent check
+    with the joint columns passes; the tray normal from the CSV's quaternions stays within
+    LEVEL_TILT_DEG of vertical; and the plan is never faster than the exact S-curve of the same
+    line (the time optimum of a level tray under the same limits and contact conditions, exact
+    against ruckig in test_scurve; the robot only adds constraints), within 1e-5 for the 1e-6 of
+    contact excess the planner accepts."""
+    out_csv = tmp_path / "level.csv"
+    code, out, err = run(["plan", "--robot", "panda", "--no-tilt", "--json", "--out", str(out_csv)], capsys)
+    assert code == 0, err
+    obj = json.loads(out)
+    assert obj["status"] == "optimal" and obj["check_passed"] and obj["info"]["tilt"] is False
+    cols = read_csv(out_csv)
+    qx, qy = np.asarray(cols["qx"]), np.asarray(cols["qy"])
+    normal_z = 1 - 2 * (qx**2 + qy**2)  # R[2, 2] of the (unit) quaternion: the normal's z component
+    assert np.degrees(np.arccos(np.clip(normal_z, -1.0, 1.0))).max() <= LEVEL_TILT_DEG
+    scurve = plan(paper_task(), "scurve")
+    assert obj["duration"] >= scurve.duration * (1 - 1e-5)
+    code, out, err = run(["check", str(out_csv), "--robot", "panda", "--json"], capsys)
+    assert code == 0 and json.loads(out)["passed"], err
+
+
+def test_the_level_tray_nlp_holds_the_normal_vertical_at_every_point():
+    """The level rows of RobotOCP(level=True), after all the others in every stage: equalities at
+    the nodes, free at the fixed first node, LEVEL_BAND at the nodes 1 and K - 1 (next to the
+    rest states, like the line) and at the interior points; a tilting NLP has none."""
+    from toptray.robot.ocp import LEVEL_BAND, NXS, free_line_nodes, get_robot_ocp
+
+    tilting, level = (get_robot_ocp(0.05, 6, 2, 4, "ipopt", "stagewise", lv) for lv in (False, True))
+    assert level.n_path == tilting.n_path + 2 * (1 + level.interior) and tilting.n_level == 0
+    lbg, ubg = level.constraint_bounds(np.zeros(3))
+    rows = NXS + level.n_path
+    for k in range(level.K):
+        first = k * rows + rows - level.n_level
+        assert set(level.row_names[first:first + level.n_level]) == {"level"}
+        node, inner = slice(first, first + 2), slice(first + 2, first + level.n_level)
+        expect = np.inf if k == 0 else LEVEL_BAND if k in free_line_nodes(level.K) else 0.0
+        assert np.all(lbg[node] == -expect) and np.all(ubg[node] == expect), k
+        assert np.all(lbg[inner] == -LEVEL_BAND) and np.all(ubg[inner] == LEVEL_BAND), k
+    # the other rows keep their bounds
+    keep = np.ones(lbg.size, bool)
+    for k in range(level.K):
+        keep[k * rows + rows - level.n_level:(k + 1) * rows] = False
+    lbt, ubt = tilting.constraint_bounds(np.zeros(3))
+    assert np.array_equal(lbg[keep], lbt) and np.array_equal(ubg[keep], ubt)
 
 
 def test_the_plot_of_a_robot_plan_measures_progress_from_the_robot_s_start(tmp_path, capsys, monkeypatch):

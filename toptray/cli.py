@@ -123,7 +123,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="replay the plan in MuJoCo before writing anything; its verdict goes into the output "
                    "(exit 3 and no files unless upright)")
     g = pp.add_argument_group("optimal method")
-    g.add_argument("--no-tilt", action="store_true", help="keep the tray level (the optimum is then the exact S-curve)")
+    g.add_argument("--no-tilt", action="store_true", help="keep the tray level (the optimum is then the exact S-curve; with --robot the arm keeps "
+                   "it level: the robot's baseline without tray rotation)")
     g.add_argument("--true-cruise", action="store_true", dest="true_cruise",
                    help="keep the middle interval a true cruise (zero acceleration and tilt rates at its start, zero "
                         "jerk): skips the re-solve with it free, which about doubles the iterations and shortens plans by "
@@ -250,10 +251,11 @@ def _summary(task: Task, result, baselines, n_samples: int) -> str:
     if "robot" in result.info:
         i = result.info
         T0 = i["tray_level_duration"]
+        level = not i.get("tilt", True)
         lines.append(
-            f"  robot     Panda from q0 = {np.round(i['start_q'], 3).tolist()}, R starts at {np.round(i['start'], 3).tolist()} m; "
-            f"tray-level optimum of the warm start (its mesh, the middle a true cruise) {T0:.4f} s "
-            f"(robot {100 * (result.duration / T0 - 1):+.1f} %)"
+            f"  robot     Panda from q0 = {np.round(i['start_q'], 3).tolist()}, R starts at {np.round(i['start'], 3).tolist()} m"
+            + ("; the tray kept level" if level else "") + f"; {'level ' if level else ''}tray-level optimum of the "
+            f"warm start (its mesh, the middle a true cruise) {T0:.4f} s (robot {100 * (result.duration / T0 - 1):+.1f} %)"
         )
         lines.append(
             "  joints    max |dq|/limit {:.3f}, |ddq| {:.3f}, |tau| {:.3f}, |dtau/dt| {:.3f}; closest to a position limit {:.3f} rad".format(
@@ -290,9 +292,6 @@ def _cmd_plan(args) -> int:
             raise InvalidInput(f"--robot needs --method optimal, not {args.method!r}")
         if args.start is not None:
             raise InvalidInput("--start does not apply to --robot (the line starts where --start-q puts the tray)")
-        if args.no_tilt:
-            raise InvalidInput("--no-tilt applies to tray-level plans: a --robot plan always lets the tray tilt "
-                               "(a level-tray robot plan is not implemented)")
         if args.true_cruise:
             raise InvalidInput("--true-cruise applies to tray-level plans: the middle intervals of a --robot plan "
                                "are always free")

@@ -317,7 +317,7 @@ def joint_ratios(robot, durations, Q, DQ, DDQ, jerk) -> dict:
 
 
 def _reference_for_robot(rob, task, q0, tray_traj, N, n_cruise, interior, solver, warm_start, budget: Budget,
-                         rounds: int = 3, compile: bool | None = None, tray_info: dict | None = None):
+                         rounds: int = 3, compile: bool | None = None, tray_info: dict | None = None, tilt: bool = True):
     """Warm start of the robot NLP: the tray-level optimum, re-planned with Cartesian limits
     scaled down by the joint limits' excess along it (velocity limits by the joint-velocity
     excess, acceleration by the acceleration/torque excess, jerk by the jerk/torque-rate
@@ -361,7 +361,7 @@ def _reference_for_robot(rob, task, q0, tray_traj, N, n_cruise, interior, solver
                       jerk=lim.jerk / sj, angular_jerk=lim.angular_jerk / sj)
         try:
             tray_traj, replan_info = plan_optimal(task.replace(limits=lim), N=N, interior=interior, solver=solver,
-                                        warm_start=warm_start, refine=False, time_limit=_tray_time_limit(budget),
+                                        warm_start=warm_start, tilt=tilt, refine=False, time_limit=_tray_time_limit(budget),
                                         steep_cold_start=STEEP_COLD_START, level_start=REPLAN_LEVEL_START,
                                         speculate=SPECULATE_REPLANS, compile=compile, free_middle=WARM_START_FREE_MIDDLE)
         except Infeasible:
@@ -434,15 +434,15 @@ LAST_RESORT = ("monotone",)
 
 
 def _start_guess(ocp, rob, task, q0, N, n_cruise, interior, solver, start, budget: Budget,
-                 compile: bool | None = None) -> dict:
-    """The robot NLP's guess from one start: the tray-level optimum from the analytic plan
-    ``start`` on the robot's mesh (not refined), made robot-aware by
+                 compile: bool | None = None, tilt: bool = True) -> dict:
+    """The robot NLP's guess from one start: the tray-level optimum (level if not ``tilt``) from
+    the analytic plan ``start`` on the robot's mesh (not refined), made robot-aware by
     :func:`_reference_for_robot`, as a stage-wise vector with its time unit and ramp bound."""
-    tray_traj, tray_info = plan_optimal(task, N=N, interior=interior, solver=solver, warm_start=start,
+    tray_traj, tray_info = plan_optimal(task, N=N, interior=interior, solver=solver, warm_start=start, tilt=tilt,
                                         refine=False, time_limit=_tray_time_limit(budget), steep_cold_start=STEEP_COLD_START,
                                         compile=compile, free_middle=WARM_START_FREE_MIDDLE)
     guess = _reference_for_robot(rob, task, q0, tray_traj, N, n_cruise, interior, solver, start, budget,
-                                 compile=compile, tray_info=tray_info)
+                                 compile=compile, tray_info=tray_info, tilt=tilt)
     durations, layout_ok, (Q, DQ, DDQ, jerk), guess_limits = guess
     X0 = np.column_stack([Q, DQ, DDQ, np.append(durations, durations[-1])])
     U0 = np.column_stack([jerk, np.append(np.diff(durations), 0.0)])
@@ -555,8 +555,9 @@ def plan_robot(task: Task, *, robot="panda", start_q=None, tray_offset: float = 
     with the same ``compile`` (:func:`~toptray.planners.optimal.plan_optimal`;
     ``info["tray_level_derivatives"]``).
     ``time_limit`` [s]: the wall-clock budget of the whole plan (step 6), None for none.
-    ``tilt`` must be True: the robot NLP always lets the tray tilt (False raises
-    :class:`~toptray.errors.InvalidInput`).
+    ``tilt`` False: the tray is kept level (the level-tray NLP, ``RobotOCP(level=True)``, from
+    the level tray-level optimum: the robot's baseline without tray rotation; the tray may still
+    turn about its normal).
     Returns (JointTrajectory, info); ``info["start"]`` is the actual start point of R."""
     if robot != "panda":
         raise InvalidInput(f"unknown robot {robot!r} (choose from panda)")
@@ -573,11 +574,7 @@ def plan_robot(task: Task, *, robot="panda", start_q=None, tray_offset: float = 
     N, interior = options.integer("mesh size N", N, 2), options.integer("interior points", interior, 0)
     n_cruise, max_rounds = options.integer("cruise intervals", n_cruise, 1), options.integer("max rounds", max_rounds, 0)
     options.choice("warm start", warm_start, ("paper", "scurve", "cold"))
-    if not options.flag("tilt", tilt):
-        # the robot NLP has no level-tray form: tilt only steered its warm start's tray-level
-        # plans, and the plan then tilted the tray anyway (4.7 deg on the paper's experiment)
-        raise InvalidInput("tilt=False applies to tray-level plans: a robot plan always lets the tray tilt "
-                           "(a level-tray robot plan is not implemented)")
+    tilt = options.flag("tilt", tilt)
     derivatives = "cached" if compile is None else ("compiled" if options.flag("compile", compile) else "stagewise")
     budget = Budget(options.time_limit(time_limit), math.inf)
     rob = load_panda(task.body, tray_offset)
@@ -588,7 +585,7 @@ def plan_robot(task: Task, *, robot="panda", start_q=None, tray_offset: float = 
 
     t0 = time.monotonic()
     try:
-        ocp = get_robot_ocp(tray_offset, N, interior, n_cruise, solver, derivatives)
+        ocp = get_robot_ocp(tray_offset, N, interior, n_cruise, solver, derivatives, not tilt)
     except CompileError as exc:
         raise InvalidInput(f"compiling the robot NLP's derivatives needs a working C compiler: {exc}") from exc
     # starts: the requested warm start, then, only if no try of the first solve converged, the
@@ -608,7 +605,8 @@ def plan_robot(task: Task, *, robot="panda", start_q=None, tray_offset: float = 
             if out is not None and budget.out_of_time:
                 break
             if start not in guesses:
-                guesses[start] = _start_guess(ocp, rob, task, q0, N, n_cruise, interior, solver, start, budget, compile)
+                guesses[start] = _start_guess(ocp, rob, task, q0, N, n_cruise, interior, solver, start, budget, compile,
+                                              tilt)
             g = guesses[start]
             if budget.out_of_time:  # (the tray-level plans of the guess took the rest)
                 break
@@ -640,6 +638,7 @@ def plan_robot(task: Task, *, robot="panda", start_q=None, tray_offset: float = 
 
     info = {
         "robot": "panda",
+        "tilt": tilt,
         "kinematics_backend": ocp.backend,
         "derivatives": ocp.derivatives,
         "solver": solver,

@@ -14,6 +14,10 @@ jerks the inputs; free final time T:
     q_{min} \le q \le q_{max},\ |\dot q| \le \dot q_{max},\ |\ddot q| \le \ddot q_{max},\ |j| \le j_{max},\
     |\tau| \le \tau_{max},\ |\dot\tau| \le \dot\tau_{max}, \quad \tau = \mathrm{RNEA}(q, \dot q, \ddot q).
 
+With ``level`` (a plan with ``tilt=False``, the level-tray baseline of the robot) the tray's
+normal n(q) also stays vertical, n_x = n_y = 0, at every node (equalities) and interior point
+(within :data:`LEVEL_BAND`): the tray may still turn about its normal.
+
 The tray pose, velocity and classical acceleration (p, R, v, omega, a, alpha) come from the
 CasADi kinematics of :mod:`toptray.robot.casadi_dynamics`. The torques are the RNEA of the
 robot with the tray plate and the object as one more body on joint 7 (``rnea_load`` of
@@ -134,6 +138,15 @@ NODE_ROW_NAMES = COMMON_ROW_NAMES + ("torque",) * NJ + ("jerk", "angular_jerk") 
 #: starts or ends at rest (q - q_k ~ j t^3 / 6 makes both points give e.J j = 0) and nearly so on
 #: short intervals, which makes the KKT system singular. 10 um, a tenth of the check's bound.
 INNER_LINE_BAND = 1e-5
+#: a level-tray NLP (``RobotOCP(level=True)``, a plan with ``tilt=False``) holds the tray normal's
+#: horizontal components n_x, n_y at zero by equalities at the nodes and within this band at the
+#: interior points and at the nodes 1 and K - 1 (as the line, :data:`INNER_LINE_BAND`, and for the
+#: same reason: near rest the rows of neighbouring points are nearly dependent): 1e-5, a tilt of
+#: 0.0006 deg, which moves the paper cylinder's centre of pressure by 0.01 % of its radius
+LEVEL_BAND = 1e-5
+#: the rows a level-tray NLP appends to a stage's path rows: (n_x, n_y) at the node, then at each
+#: interior point
+LEVEL_ROW_NAMES = ("level", "level")
 
 
 def free_line_nodes(K: int) -> tuple[int, int]:
@@ -157,7 +170,7 @@ def free_line_nodes(K: int) -> tuple[int, int]:
 REG_ROBOT = 1e-7
 
 
-def compiled_function_names(interior: int) -> tuple:
+def compiled_function_names(interior: int, level: bool = False) -> tuple:
     """The stage functions a plan with compiled derivatives and ``interior`` points per interval
     evaluates as compiled code (in this order in the cache, all from one
     :func:`~toptray.stagewise.derivation_key`): the stage Hessian's parts (:func:`hessian_parts`) and the stage
@@ -166,10 +179,10 @@ def compiled_function_names(interior: int) -> tuple:
     point and again with every Jacobian (the Jacobian function's first output); measured at a
     random point of the paper experiment's NLP, the constraints cost 0.28 ms compiled against
     0.70-0.79 ms evaluated by CasADi, with the same values bit for bit."""
-    return tuple(f"stage_hess_{name}" for name in hessian_parts(interior)) + ("stage_jac", "stage_step", "stage_rows")
+    return tuple(f"stage_hess_{name}" for name in hessian_parts(interior, level)) + ("stage_jac", "stage_step", "stage_rows")
 
 
-def hessian_parts(interior: int) -> dict:
+def hessian_parts(interior: int, level: bool = False) -> dict:
     """The stage Hessian's parts ({name: path rows}, :func:`stage_part_derivatives`): the node's
     rows but its Cartesian jerks (with the gaps: 152k instructions for the Panda), the node's two
     Cartesian jerk rows (third derivatives of the kinematics, 157k) and the interior points
@@ -183,10 +196,13 @@ def hessian_parts(interior: int) -> dict:
     (the sum rounds differently, and IPOPT's iterates part: the paper's experiment now takes 103
     iterations instead of 88, other lines fewer). In CasADi's virtual machine the parts cost 8 %
     more than the whole (22.5 against 20.9 ms), but the two ways of evaluating keep one
-    definition, so that they give the same plan."""
+    definition, so that they give the same plan. A level-tray NLP (``level``) has a fourth part,
+    its level rows (:data:`LEVEL_ROW_NAMES` per point, after all the others)."""
     n_path = NPOINT + NRATES + NINNER * interior
     parts = {"node": [*range(NPOINT), *range(NPOINT + 2, NPOINT + NRATES)], "jerk": list(range(NPOINT, NPOINT + 2)),
              "inner": list(range(NPOINT + NRATES, n_path))}
+    if level:
+        parts["level"] = list(range(n_path, n_path + len(LEVEL_ROW_NAMES) * (1 + interior)))
     return {k: v for k, v in parts.items() if v}
 
 
@@ -212,11 +228,12 @@ class RobotOCP:
     """The transcribed robot-level NLP for one robot model and mesh shape."""
 
     def __init__(self, robot, N: int = 15, interior: int = 2, n_cruise: int = 4, solver: str = "ipopt", options: tuple = (),
-                 derivatives: str = "stagewise"):
+                 derivatives: str = "stagewise", level: bool = False):
         if derivatives not in ("stagewise", "compiled", "cached", "auto"):
             raise ValueError(f"unknown derivatives {derivatives!r}")
         t0 = time.perf_counter()
         self.robot, self.N, self.interior, self.n_cruise, self.solver_name = robot, N, interior, n_cruise, solver
+        self.level = bool(level)
         self.derivatives = derivatives
         self.blocks = robot_blocks(N, n_cruise)
         K = self.K = len(self.blocks)
@@ -274,17 +291,24 @@ class RobotOCP:
         # final rows: R at the end point, the tray level (normal's x and y components zero)
         p_end, R_end, *_ = frame(qq, vv, aa)
         final = ca.Function("final", [xs, P], [ca.vertcat(p_end, R_end[0, 2], R_end[1, 2])])
-        pts = [node(qq, vv, aa, jj, P)]
+        pts, q_points = [node(qq, vv, aa, jj, P)], [qq]
         for i in range(1, interior + 1):
             qi, vi, ai = advance(h * i / (interior + 1))
             pts.append(inner(qi, vi, ai, P))
+            q_points.append(qi)
+        if self.level:
+            # the tray normal's horizontal components (R's third column: the tray's z axis in the
+            # world) at the node and the interior points
+            normal_xy = ca.Function("normal_xy", [q], [ca.vertcat(R[0, 2], R[1, 2])])
+            pts += [normal_xy(qp) for qp in q_points]
         stage_path = ca.Function("stage_path", [xs, us, P], [ca.vertcat(*pts)])
-        self.n_path = NPOINT + NRATES + NINNER * interior
+        self.n_level = len(LEVEL_ROW_NAMES) * (1 + interior) if self.level else 0
+        self.n_path = NPOINT + NRATES + NINNER * interior + self.n_level
         assert len(INNER_ROW_NAMES) == NINNER and len(NODE_ROW_NAMES) == NPOINT + NRATES
 
         # The compiled stage functions (derivatives "compiled", or "cached" if they are in the
         # cache): None where CasADi evaluates them
-        self.hessian_parts = parts = hessian_parts(interior)
+        self.hessian_parts = parts = hessian_parts(interior, self.level)
         lib = self._compiled_stage_functions(step, stage_path) if solver == "ipopt" else None
         if derivatives == "cached":
             self.derivatives = "stagewise" if lib is None else "compiled"
@@ -351,7 +375,8 @@ class RobotOCP:
         stride = NXS + NUS
         self._xi = np.array([k * stride + np.arange(NXS) for k in range(K + 1)])
         self._ui = np.array([k * stride + NXS + np.arange(NUS) for k in range(K)])
-        stage_names = ("dynamics_scaled",) * NXS + NODE_ROW_NAMES + INNER_ROW_NAMES * interior
+        stage_names = ("dynamics_scaled",) * NXS + NODE_ROW_NAMES + INNER_ROW_NAMES * interior + \
+            LEVEL_ROW_NAMES * (self.n_level // len(LEVEL_ROW_NAMES))
         self.row_names = np.array(stage_names * K + ("end_position",) * 3 + ("end_level",) * 2)
         assert self.row_names.size == self.ng
         self._row_groups = {str(name): np.flatnonzero(self.row_names == name) for name in dict.fromkeys(self.row_names)}
@@ -369,7 +394,7 @@ class RobotOCP:
             d = stage_part_derivatives(step, stage_path, REG_ROBOT, parts)
             return [*d["stage_hess"], d["stage_jac"], renamed(step, "stage_step"), renamed(stage_path, "stage_rows")]
 
-        return stage_library(list(compiled_function_names(self.interior)),
+        return stage_library(list(compiled_function_names(self.interior, self.level)),
                              derivation_key(step, stage_path, REG_ROBOT, parts), self.derivatives, build)
 
     @property
@@ -440,8 +465,12 @@ class RobotOCP:
         hi_in = np.concatenate([[d, d], np.full(8, inf), lim.position_max - pm, vs * np.ones(NJ)])
         lo_pt = np.concatenate([[0.0, 0.0], lo_in[2:NCOMMON], -np.ones(NJ), [0.0, 0.0], -np.ones(NJ)])
         hi_pt = np.concatenate([[0.0, 0.0], hi_in[2:NCOMMON], np.ones(NJ), [inf, inf], np.ones(NJ)])
-        stage_lo = np.concatenate([np.zeros(NXS), lo_pt, np.tile(lo_in, self.interior)])
-        stage_hi = np.concatenate([np.zeros(NXS), hi_pt, np.tile(hi_in, self.interior)])
+        # level rows (level NLP): equalities at the node, LEVEL_BAND at the interior points
+        b = LEVEL_BAND
+        lo_lv = np.concatenate([[0.0, 0.0], np.full(self.n_level - 2, -b)]) if self.level else np.zeros(0)
+        hi_lv = np.concatenate([[0.0, 0.0], np.full(self.n_level - 2, b)]) if self.level else np.zeros(0)
+        stage_lo = np.concatenate([np.zeros(NXS), lo_pt, np.tile(lo_in, self.interior), lo_lv])
+        stage_hi = np.concatenate([np.zeros(NXS), hi_pt, np.tile(hi_in, self.interior), hi_lv])
         end = np.concatenate([end_position, [0.0, 0.0]])
         lbg = np.concatenate([np.tile(stage_lo, self.K), end])
         ubg = np.concatenate([np.tile(stage_hi, self.K), end])
@@ -451,6 +480,11 @@ class RobotOCP:
         rows = NXS + self.n_path
         for k in (0, *free_line_nodes(self.K)):
             lbg[k * rows + NXS:k * rows + NXS + 2], ubg[k * rows + NXS:k * rows + NXS + 2] = -inf, inf
+        if self.level:  # the node's level rows: free at the fixed first node, the band at nodes 1 and K - 1
+            first = rows - self.n_level
+            lbg[first:first + 2], ubg[first:first + 2] = -inf, inf
+            for k in free_line_nodes(self.K):
+                lbg[k * rows + first:k * rows + first + 2], ubg[k * rows + first:k * rows + first + 2] = -b, b
         return lbg, ubg
 
     def attempt_solver(self, attempt: str):
@@ -502,10 +536,11 @@ class RobotOCP:
 
 
 @functools.lru_cache(maxsize=4)
-def get_robot_ocp(tray_offset: float, N: int, interior: int, n_cruise: int, solver: str, derivatives: str = "stagewise"):
-    """The robot NLP for the Panda with the tray at ``tray_offset`` [m], a shape and a way of
-    evaluating the derivatives (see :class:`RobotOCP`); the object is a parameter, so one NLP
-    serves every object."""
+def get_robot_ocp(tray_offset: float, N: int, interior: int, n_cruise: int, solver: str, derivatives: str = "stagewise",
+                  level: bool = False):
+    """The robot NLP for the Panda with the tray at ``tray_offset`` [m], a shape, a way of
+    evaluating the derivatives and whether the tray is kept level (see :class:`RobotOCP`); the
+    object is a parameter, so one NLP serves every object."""
     from .panda import load_panda
 
-    return RobotOCP(load_panda(None, tray_offset), N, interior, n_cruise, solver, derivatives=derivatives)
+    return RobotOCP(load_panda(None, tray_offset), N, interior, n_cruise, solver, derivatives=derivatives, level=level)
