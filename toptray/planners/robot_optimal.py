@@ -9,7 +9,8 @@ Procedure:
    previous one) before any solve: a point that cannot be reached with a level tray, or a
    joint pinned at a position limit, gives :class:`~toptray.errors.Infeasible` with the joint
    and the place.
-3. **Warm start.** The tray-level optimum of the same task (:mod:`toptray.planners.optimal`)
+3. **Warm start.** The tray-level optimum of the same task (:mod:`toptray.planners.optimal`;
+   with ``tilt=False`` the level one, and the robot NLP then keeps the tray level too)
    gives the mesh (its interval lengths; the cruise split into ``n_cruise`` parts) and, at every
    node, the tray pose and its derivatives; 6D IK gives q, least squares on the frame Jacobian
    give q' and q'' (drift from numeric Pinocchio's classical acceleration). The joint jerks are
