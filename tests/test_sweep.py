@@ -50,3 +50,15 @@ def test_bad_grid_exit_2(grid, needle, tmp_path, capsys):
     code = cli.main(["sweep", "--grid", grid, "--out", str(tmp_path / "x.csv")])
     err = capsys.readouterr().err
     assert code == 2 and needle in err and err.count("\n") == 1
+
+
+def test_an_output_with_other_columns_is_refused_and_left_as_it_was(tmp_path, capsys):
+    """A table written with other columns (another version of toptray) would get rows that do
+    not match its header: refused with exit 2 naming the file, before any plan, and unchanged."""
+    out = tmp_path / "old.csv"
+    old = "dx,dy,dz,method,status\n0.3,0,0,scurve,feasible\n"
+    out.write_text(old)
+    code = cli.main(["sweep", "--grid", "dx=0.3", "--method", "scurve", "--out", str(out), "--jobs", "1"])
+    err = capsys.readouterr().err
+    assert code == 2 and str(out) in err and "columns" in err and "Traceback" not in err
+    assert out.read_text() == old

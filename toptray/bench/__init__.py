@@ -5,7 +5,8 @@ done; a re-run skips the cases already in the file, so an interrupted run resume
 
 * ``efficiency_map`` (:mod:`.efficiency`): reduction against ``scurve`` over x/z displacements
   for ``paper``, ``optimal``, ``paper-as-printed``; heatmaps ``efficiency_map_<method>.png``;
-* ``robot_map`` (:mod:`.efficiency`): the same for ``optimal --robot panda`` on a coarser grid;
+* ``robot_map`` (:mod:`.efficiency`): the same for ``optimal --robot panda`` on a coarser grid,
+  with the robot plan of a level tray (``--no-tilt``) and how much shorter tilting makes it;
 * ``experiment`` (:mod:`.experiment`): the paper's experiment, every planner, MuJoCo verdicts;
 * ``solver`` (:mod:`.solver`): solve time and T* against mesh size, IPOPT / fatrop, warm / cold;
 * ``sensitivity`` (:mod:`.sensitivity`): T against h/r, friction and each limit, what binds;

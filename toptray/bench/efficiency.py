@@ -81,7 +81,11 @@ def run_efficiency_map(out: str, quick: bool, radius: float = 0.008, height: flo
 
 ROBOT_COLUMNS = ["dx", "dz", "radius", "scurve_duration", "optimal_duration", "optimal_reduction_pct",
                  "robot_status", "robot_duration", "robot_check", "robot_max_cop_ratio", "robot_time",
-                 "robot_reduction_pct", "robot_over_tray_pct", "robot_binds", "robot_message"]
+                 "robot_reduction_pct", "robot_over_tray_pct", "robot_binds", "robot_message",
+                 # the robot plan with the tray kept level (tilt=False), and how much shorter tilting
+                 # makes the robot's plan than that
+                 "robot_level_status", "robot_level_duration", "robot_level_check", "robot_level_max_cop_ratio",
+                 "robot_level_time", "robot_tilt_gain_pct"]
 
 
 def run_robot_map(out: str, quick: bool, radius: float = 0.008, height: float = 0.2) -> str:
@@ -101,6 +105,11 @@ def run_robot_map(out: str, quick: bool, radius: float = 0.008, height: float = 
             row["robot_reduction_pct"] = reduction_pct(res.duration, base.duration)
             row["robot_over_tray_pct"] = change_pct(res.duration, tray.duration)
             row["robot_binds"] = "; ".join(binding_constraints(res.check.metrics, task))
+        if res.status.value != "infeasible":  # (an unreachable line is unreachable with a level tray too)
+            level = plan(task, "optimal", robot="panda", compile=False, tilt=False)
+            row.update(plan_columns(level, "robot_level"))
+            if res.ok and level.ok:
+                row["robot_tilt_gain_pct"] = reduction_pct(res.duration, level.duration)
         return row
 
     run_cases(table, [{"dx": x, "dz": z, "radius": radius} for x, z in robot_grid(quick)], "robot map", one_case)

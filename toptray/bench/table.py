@@ -3,7 +3,8 @@
 A :class:`ResultTable` is a CSV file with one row per finished case, appended, flushed and
 fsynced as soon as the case is done. A run killed while writing leaves at most one partial last
 line; :meth:`ResultTable.done` and :meth:`ResultTable.append` drop it, so a re-run redoes that
-case only and never reads it as finished.
+case only and never reads it as finished. A table whose header is not the table's columns (a
+file of another version of toptray) is refused, never appended to.
 """
 
 from __future__ import annotations
@@ -63,10 +64,25 @@ class ResultTable:
             if not data.endswith(b"\n"):
                 f.truncate(data.rfind(b"\n") + 1)
 
+    def _check_header(self) -> None:
+        """An existing table must have this table's columns (one written by another version of
+        toptray, with other columns, would get rows that do not match its header): else
+        :class:`~toptray.errors.InvalidInput` naming both."""
+        if not os.path.isfile(self.path) or os.path.getsize(self.path) == 0:
+            return
+        with open(self.path, newline="") as f:
+            header = next(csv.reader(f), [])
+        if header != list(self.columns):
+            from ..errors import InvalidInput
+
+            raise InvalidInput(f"{self.path} has the columns {','.join(header)}, not this table's {','.join(self.columns)} "
+                               "(written by another version of toptray?): move it away or choose another output")
+
     def rows(self) -> list[dict]:
         self._drop_partial_line()
         if not os.path.isfile(self.path):
             return []
+        self._check_header()
         with open(self.path, newline="") as f:
             return [r for r in csv.DictReader(f) if None not in r.values()]
 
@@ -75,6 +91,7 @@ class ResultTable:
 
     def append(self, row: dict) -> None:
         self._drop_partial_line()
+        self._check_header()
         new = not os.path.isfile(self.path) or os.path.getsize(self.path) == 0
         with open(self.path, "a", newline="") as f:
             w = csv.DictWriter(f, fieldnames=self.columns)
