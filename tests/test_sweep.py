@@ -62,3 +62,66 @@ def test_an_output_with_other_columns_is_refused_and_left_as_it_was(tmp_path, ca
     err = capsys.readouterr().err
     assert code == 2 and str(out) in err and "columns" in err and "Traceback" not in err
     assert out.read_text() == old
+
+
+def test_a_variant_sweep_writes_its_columns_and_keeps_tilted_and_level_rows_apart(tmp_path, capsys, monkeypatch):
+    """``--no-tilt`` and ``--compile`` sweeps of optimal plans write the columns robot,
+    tray_offset, tilt, which are part of a row's key: the level and the tilted plan of a task are
+    two rows of one file, and a plain sweep (other columns) is refused on it."""
+    from toptray import paper_task, plan
+
+    monkeypatch.setenv("TOPTRAY_CACHE", str(tmp_path / "cache"))  # --compile compiles here, not in the user's cache
+
+    out = tmp_path / "variants.csv"
+    base = ["sweep", "--grid", "dx=0.2:0.3:2", "--method", "optimal", "--out", str(out), "--jobs", "1"]
+    assert cli.main(base + ["--no-tilt"]) == 0
+    assert cli.main(base + ["--compile"]) == 0
+    assert cli.main(base + ["--no-tilt"]) == 0 and "nothing new" in capsys.readouterr().out
+    r = rows(out)
+    assert list(r[0])[-3:] == ["robot", "tray_offset", "tilt"]
+    assert sorted((x["dx"], x["tilt"]) for x in r) == [("0.2", "False"), ("0.2", "True"), ("0.3", "False"), ("0.3", "True")]
+    assert all(x["status"] == "optimal" and x["check_passed"] == "True" and x["robot"] == "" for x in r)
+    for dx in ("0.2", "0.3"):
+        level, tilted = (next(float(x["duration"]) for x in r if x["dx"] == dx and x["tilt"] == t) for t in ("False", "True"))
+        scurve = plan(paper_task().replace(delta=(float(dx), 0.0, 0.0)), "scurve").duration
+        # the level optimum is the exact S-curve (0.2 %: the --no-tilt criterion of test_optimal);
+        # tilting pays on a horizontal line
+        assert abs(level / scurve - 1) <= 2e-3 and tilted < level
+    before = out.read_text()
+    assert cli.main(base) == 2 and "columns" in capsys.readouterr().err
+    assert out.read_text() == before
+
+
+def test_a_robot_sweep_plans_with_the_robot_options(tmp_path, capsys, monkeypatch):
+    """``--robot panda --tray-offset D --no-tilt`` reach every plan of the sweep (a stand-in
+    planner records them; the robot plans themselves are tested in test_robot_plan) and are
+    written into the rows."""
+    import toptray
+
+    seen = []
+    real = toptray.plan
+
+    def fake(task, method, **options):
+        seen.append((method, options))
+        return real(task, "scurve")
+
+    monkeypatch.setattr(toptray, "plan", fake)
+    out = tmp_path / "robot.csv"
+    args = ["sweep", "--grid", "dx=0.2,dz=-0.1:0.1:2", "--robot", "panda", "--tray-offset", "0.1", "--no-tilt",
+            "--out", str(out), "--jobs", "1"]
+    assert cli.main(args) == 0
+    assert seen == [("optimal", {"tilt": False, "robot": "panda", "tray_offset": 0.1})] * 2
+    assert {(x["robot"], x["tray_offset"], x["tilt"]) for x in rows(out)} == {("panda", "0.1", "False")}
+
+
+@pytest.mark.parametrize("extra, needle", [
+    (["--robot", "panda", "--method", "paper"], "apply to --method optimal, not 'paper'"),
+    (["--no-tilt", "--method", "optimal", "--method", "scurve"], "apply to --method optimal, not 'scurve'"),
+    (["--tray-offset", "0.1"], "--tray-offset applies to --robot panda"),
+    (["--robot", "panda", "--tray-offset", "0.7"], "tray offset must be in [0, 0.5] m, got 0.7"),
+])
+def test_bad_variant_options_exit_2(extra, needle, tmp_path, capsys):
+    code = cli.main(["sweep", "--grid", "dx=0.2", "--out", str(tmp_path / "x.csv"), *extra])
+    err = capsys.readouterr().err
+    assert code == 2 and needle in err and err.count("\n") == 1
+    assert not (tmp_path / "x.csv").exists()

@@ -176,6 +176,14 @@ def build_parser() -> argparse.ArgumentParser:
                     help="planner (repeatable; default optimal)")
     ps.add_argument("--out", required=True, metavar="FILE.csv", help="output table (appended; resumable)")
     ps.add_argument("--jobs", type=int, default=os.cpu_count() or 1, metavar="N", help="worker processes (default: all cores)")
+    g = ps.add_argument_group("optimal plans (with --method optimal only); a sweep with any of these writes the "
+                              "columns robot, tray_offset, tilt after the others (and only such sweeps resume its file)")
+    g.add_argument("--no-tilt", action="store_true", help="keep the tray level (as toptray plan --no-tilt)")
+    g.add_argument("--robot", choices=["panda"], default=None,
+                   help="plan the Panda's joint motion from its ready configuration (as toptray plan --robot panda)")
+    g.add_argument("--tray-offset", type=float, default=None, metavar="D", dest="tray_offset",
+                   help="with --robot: the object's base centre above the flange [m] (default 0.05)")
+    g.add_argument("--compile", action="store_true", help="evaluate the NLP's stage functions as compiled C (as toptray plan)")
     pv = sub.add_parser("verify", help="replay a trajectory CSV in MuJoCo with the object as a free body",
                         description="Replay FILE.csv's tray motion in MuJoCo (tray driven through joints, the cylinder free "
                         "on it) and report its largest tilt relative to the tray, slip and lift, and a verdict: upright, "
@@ -407,9 +415,24 @@ def _cmd_sweep(args) -> int:
 
     if args.jobs < 1:
         raise InvalidInput(f"--jobs must be >= 1, got {args.jobs}")
+    methods = args.method or ["optimal"]
+    if args.tray_offset is not None and args.robot is None:
+        raise InvalidInput("--tray-offset applies to --robot panda")
+    variant = {}
+    if args.robot is not None or args.no_tilt or args.compile:
+        other = [m for m in methods if m != "optimal"]
+        if other:
+            raise InvalidInput(f"--robot, --no-tilt and --compile apply to --method optimal, not {other[0]!r}")
+        variant = {"robot": args.robot, "tilt": not args.no_tilt, "compile": args.compile}
+        if args.robot is not None:
+            from .options import real_in
+            from .robot.panda import DEFAULT_TRAY_OFFSET
+
+            offset = DEFAULT_TRAY_OFFSET if args.tray_offset is None else args.tray_offset
+            variant["tray_offset"] = real_in("tray offset", offset, 0.0, 0.5, "m")
     tasks = read_tasks(args.tasks) if args.tasks else parse_grid(args.grid)
     _check_writable("--out", args.out)
-    counts = run_sweep(tasks, args.method or ["optimal"], args.out, args.jobs)
+    counts = run_sweep(tasks, methods, args.out, args.jobs, variant)
     summary = ", ".join(f"{n} {s}" for s, n in sorted(counts.items())) or "nothing new"
     print(f"{args.out}: {summary}")
     return EXIT_OK

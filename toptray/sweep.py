@@ -7,6 +7,14 @@ appended as soon as it is done: the task, the method, the status, the duration [
 time [s], the independent check's verdict and worst CoP ratio, and the message. Rows already in
 the output file are skipped, so an interrupted sweep resumes. A task that is invalid gives a row
 with status ``invalid`` and the reason; a malformed spec or file is an input error (exit 2).
+
+A sweep of ``optimal`` plans with a variant (``variant``: ``robot`` "panda" or None,
+``tray_offset`` [m], ``tilt``, ``compile``; the CLI's ``--robot``, ``--tray-offset``,
+``--no-tilt``, ``--compile``) writes the columns :data:`VARIANT_COLUMNS` after the others, and
+they are part of a row's key: a file of plain sweeps and one of variant sweeps have different
+headers, and neither resumes the other (:class:`~toptray.bench.table.ResultTable` refuses a
+file with other columns). A robot plan's line starts where the Panda's ready configuration
+puts the object (the task's dx, dy, dz from there).
 """
 
 from __future__ import annotations
@@ -23,6 +31,8 @@ from .errors import InvalidInput
 TASK_KEYS = ("dx", "dy", "dz", "radius", "height", "mass", "friction", "margin")
 DEFAULTS = {"dx": 0.0, "dy": 0.0, "dz": 0.0, "radius": 0.008, "height": 0.2, "mass": None, "friction": 0.5, "margin": 0.0}
 OUT_COLUMNS = [*TASK_KEYS, "method", "status", "duration", "solve_time", "check_passed", "max_cop_ratio", "message"]
+#: the columns of a sweep with a variant (see the module docstring), after OUT_COLUMNS
+VARIANT_COLUMNS = ["robot", "tray_offset", "tilt"]
 
 
 def _number(key: str, text: str) -> float:
@@ -80,20 +90,34 @@ def read_tasks(path: str) -> list[dict]:
     return tasks
 
 
-def _key(task: dict, method: str) -> tuple:
-    return (*(fmt(task[k]) for k in TASK_KEYS), method)
+def _variant_cells(variant: dict) -> dict:
+    """The VARIANT_COLUMNS cells of a variant (empty robot and tray offset for a tray-level one)."""
+    return {"robot": variant.get("robot") or "", "tray_offset": variant.get("tray_offset"), "tilt": variant.get("tilt", True)}
 
 
-def plan_one(task: dict, method: str) -> dict:
-    """One output row (run in a worker process)."""
+def _key(task: dict, method: str, variant: dict | None = None) -> tuple:
+    cells = _variant_cells(variant) if variant else {}
+    return (*(fmt(task[k]) for k in TASK_KEYS), method, *(fmt(cells[k]) for k in cells))
+
+
+def plan_one(task: dict, method: str, variant: dict | None = None) -> dict:
+    """One output row (run in a worker process); ``variant``: the options of an optimal plan
+    (see the module docstring), None for the planner's defaults."""
     from . import plan
     from .model import Cylinder, Task
 
-    row = {**task, "method": method}
+    row = {**task, "method": method, **(_variant_cells(variant) if variant else {})}
+    options = {}
+    if variant:
+        options = {"tilt": variant.get("tilt", True)}
+        if variant.get("compile"):
+            options["compile"] = True
+        if variant.get("robot"):
+            options.update(robot=variant["robot"], tray_offset=variant["tray_offset"])
     try:
         tk = Task(np.array([task["dx"], task["dy"], task["dz"]]),
                   Cylinder(task["radius"], task["height"], task["mass"], task["friction"]), margin=task["margin"])
-        res = plan(tk, method)
+        res = plan(tk, method, **options)
     except InvalidInput as exc:
         return {**row, "status": "invalid", "message": str(exc)}
     m = res.check.metrics if res.check is not None else {}
@@ -102,16 +126,18 @@ def plan_one(task: dict, method: str) -> dict:
             "max_cop_ratio": m.get("max_cop_ratio"), "message": res.message}
 
 
-def run_sweep(tasks: list[dict], methods, out: str, jobs: int = 1) -> dict:
-    """Run every (task, method) not yet in ``out``; returns counts by status of the new rows."""
-    table = ResultTable(out, OUT_COLUMNS, [*TASK_KEYS, "method"])
+def run_sweep(tasks: list[dict], methods, out: str, jobs: int = 1, variant: dict | None = None) -> dict:
+    """Run every (task, method) not yet in ``out`` (with the optimal plans' ``variant``, if any);
+    returns counts by status of the new rows."""
+    extra = VARIANT_COLUMNS if variant else []
+    table = ResultTable(out, OUT_COLUMNS + extra, [*TASK_KEYS, "method", *extra])
     done = table.done()
-    todo = [(t, m) for t in tasks for m in methods if _key(t, m) not in done]
+    todo = [(t, m) for t in tasks for m in methods if _key(t, m, variant) not in done]
     total, finished = len(tasks) * len(methods), len(tasks) * len(methods) - len(todo)
     progress(finished, total, "sweep")
     counts: dict = {}
     if jobs <= 1:
-        results = (plan_one(t, m) for t, m in todo)
+        results = (plan_one(t, m, variant) for t, m in todo)
         for row in results:
             table.append(row)
             counts[row["status"]] = counts.get(row["status"], 0) + 1
@@ -119,7 +145,7 @@ def run_sweep(tasks: list[dict], methods, out: str, jobs: int = 1) -> dict:
             progress(finished, total, "sweep")
         return counts
     with ProcessPoolExecutor(max_workers=jobs) as pool:
-        futures = [pool.submit(plan_one, t, m) for t, m in todo]
+        futures = [pool.submit(plan_one, t, m, variant) for t, m in todo]
         for fut in as_completed(futures):
             row = fut.result()
             table.append(row)

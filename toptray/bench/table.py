@@ -76,7 +76,7 @@ class ResultTable:
             from ..errors import InvalidInput
 
             raise InvalidInput(f"{self.path} has the columns {','.join(header)}, not this table's {','.join(self.columns)} "
-                               "(written by another version of toptray?): move it away or choose another output")
+                               "(written by another version of toptray, or for other options): move it away or choose another output")
 
     def rows(self) -> list[dict]:
         self._drop_partial_line()
