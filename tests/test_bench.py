@@ -42,10 +42,10 @@ def test_quick_bench_writes_tables_figures_meta_and_resumes(tmp_path, capsys):
     assert robot["robot_check"] == "True"
     assert float(robot["robot_over_tray_pct"]) >= -0.5
     # and with the tray kept level it passes too, never faster than the S-curve (the level-tray
-    # optimum; 1e-5 for the planner's 1e-6 of accepted contact excess), and slower than the
-    # tilting robot plan: tilting pays on the robot too (18.3 % on this 0.2 m line)
+    # optimum; 2e-4 for the lean the level band allows, LEVEL_FASTER_TOL of test_robot_plan), and
+    # slower than the tilting robot plan: tilting pays on the robot too (21.2 % on this 0.2 m line)
     assert robot["robot_level_check"] == "True"
-    assert float(robot["robot_level_duration"]) >= float(robot["scurve_duration"]) * (1 - 1e-5)
+    assert float(robot["robot_level_duration"]) >= float(robot["scurve_duration"]) * (1 - 2e-4)
     assert float(robot["robot_tilt_gain_pct"]) > 0
     # steep lines: on -80 deg the default plan keeps the cold start's optimum, 4.6 % faster than
     # its start chain without it (the same solve as the cold start alone: equal to rounding); on

@@ -180,6 +180,34 @@ def test_robot_plans_verified_or_explained(task):
     judged(task, "optimal", robot="panda")
 
 
+#: how much faster than the S-curve a level robot plan may be (see LEVEL_FASTER_TOL of
+#: test_robot_plan): a lean of LEVEL_BAND (1e-5 rad) is a fraction 1e-5 h_com / r of the
+#: tipping-limited acceleration, 6.7e-4 for the slimmest object of robot_tasks (3 mm, 0.4 m),
+#: half that in the duration; 1e-3 covers it with room
+LEVEL_FASTER_TOL = 1e-3
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(PROFILE != "release", reason="release profile only: its first example (a 2 cm line, r = 3 mm, "
+                    "h = 5 cm) runs every robot try to the iteration cap, about 100 s")
+@examples(2)
+@given(robot_tasks())
+def test_level_robot_plans_verified_or_explained_and_never_faster_than_the_s_curve(task):
+    """With the tray kept level (``tilt=False``) the robot plan keeps the same contract, and a
+    verified one is never faster than a feasible S-curve of the same line: the level-tray time
+    optimum under the same limits and contact conditions, which the arm can only slow down.
+    Found by it: on a 2 cm line with a 3 mm x 5 cm cylinder every try of the level robot NLP
+    runs to the 600-iteration cap (the tilting NLP converges in 56 iterations there, and the
+    level NLP too once its level rows are dropped, but not with a band of 1e-5 at the nodes in
+    place of the equalities, nor with 1e-4 at the interior points); the plan then ends feasible
+    or failed, as the contract allows, after 80-110 s."""
+    res = judged(task, "optimal", robot="panda", tilt=False)
+    if res.ok:
+        scurve = judged(task, "scurve")  # (the S-curve depends on the line's direction and length only)
+        if scurve.ok:
+            assert res.duration >= scurve.duration * (1 - LEVEL_FASTER_TOL)
+
+
 # --- monotonicity: more room never makes a plan slower ------------------------------------
 
 

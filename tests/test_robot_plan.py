@@ -832,6 +832,12 @@ def test_a_converged_tray_plan_out_of_reach_is_still_infeasible(monkeypatch):
 #: paper's experiment); 0.01 deg, ten times that, still moves the paper cylinder's centre of
 #: pressure by only 0.2 % of its radius (h/2 tan(theta) / r)
 LEVEL_TILT_DEG = 0.01
+#: how much faster than the S-curve a level robot plan may be: the NLP lets the tray lean by
+#: LEVEL_BAND (1e-5 rad) at its interior points, and a lean theta raises the tipping-limited
+#: acceleration g r / h_com by g theta, a fraction theta h_com / r of it (1.25e-4 for the paper's
+#: cylinder), which shortens an acceleration-limited plan by about half that; 2e-4 covers it with
+#: room, and the 1e-6 of contact excess the planner accepts
+LEVEL_FASTER_TOL = 2e-4
 
 
 def test_a_level_tray_robot_plan_keeps_the_tray_level_and_is_never_faster_than_the_s_curve(tmp_path, capsys):
@@ -840,8 +846,7 @@ def test_a_level_tray_robot_plan_keeps_the_tray_level_and_is_never_faster_than_t
     with the joint columns passes; the tray normal from the CSV's quaternions stays within
     LEVEL_TILT_DEG of vertical; and the plan is never faster than the exact S-curve of the same
     line (the time optimum of a level tray under the same limits and contact conditions, exact
-    against ruckig in test_scurve; the robot only adds constraints), within 1e-5 for the 1e-6 of
-    contact excess the planner accepts."""
+    against ruckig in test_scurve; the robot only adds constraints), within LEVEL_FASTER_TOL."""
     out_csv = tmp_path / "level.csv"
     code, out, err = run(["plan", "--robot", "panda", "--no-tilt", "--json", "--out", str(out_csv)], capsys)
     assert code == 0, err
@@ -852,7 +857,7 @@ def test_a_level_tray_robot_plan_keeps_the_tray_level_and_is_never_faster_than_t
     normal_z = 1 - 2 * (qx**2 + qy**2)  # R[2, 2] of the (unit) quaternion: the normal's z component
     assert np.degrees(np.arccos(np.clip(normal_z, -1.0, 1.0))).max() <= LEVEL_TILT_DEG
     scurve = plan(paper_task(), "scurve")
-    assert obj["duration"] >= scurve.duration * (1 - 1e-5)
+    assert obj["duration"] >= scurve.duration * (1 - LEVEL_FASTER_TOL)
     code, out, err = run(["check", str(out_csv), "--robot", "panda", "--json"], capsys)
     assert code == 0 and json.loads(out)["passed"], err
 
