@@ -902,3 +902,18 @@ def test_the_plot_of_a_robot_plan_measures_progress_from_the_robot_s_start(tmp_p
     # (the check holds a robot plan's start and end within robot_optimal.LINE_TOL = 1e-4 m; the start
     # point reported is the forward kinematics of q0 itself, so the first sample is there to rounding)
     assert abs(progress[0]) < 1e-9 and progress[-1] == pytest.approx(0.2, abs=1e-4)
+
+
+def test_a_node_its_neighbour_s_seed_misses_is_reached_from_the_reachability_path():
+    """Found by the release profile's level robot plans: this task (0.53 m at -137 deg azimuth)
+    was reported infeasible, the warm start's IK failing at 89 % of the line, although its
+    reachability check had passed: seeded node after node, that IK ran on another branch and
+    missed a pose near the workspace boundary that the reachability path reaches. Seeded from
+    that path too (toptray.planners.robot_optimal._reach_seed), the pose is reached and the plan
+    verified (the tilting plan; the level one then fails to converge, a typed failure)."""
+    from toptray.model import Limits
+
+    task = Task(np.array([-0.385594, -0.361945, 0.0]), Cylinder(0.01139, 0.05236, friction=0.91),
+                Limits(0.6, 8.18, 1.18e4, 2.61, 9.0, 1.71e4), margin=0.3)
+    res = plan(task, "optimal", robot="panda")
+    assert res.ok and res.check.passed, res.message

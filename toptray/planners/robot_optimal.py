@@ -221,9 +221,25 @@ def _robot_mesh(tray_traj, N: int, n_cruise: int):
     return np.full(K, tray_traj.duration / K), False
 
 
-def _warm_start(robot, tray_traj, durations, q_seed):
+def _reach_seed(reach, position):
+    """The configuration of the reachability path (:func:`reachability`; ``reach`` = (start,
+    delta, qs)) at the point nearest to ``position`` along the line, None without one."""
+    if reach is None:
+        return None
+    start, delta, qs = reach
+    s = float(np.dot(np.asarray(position) - start, delta) / np.dot(delta, delta))
+    return qs[int(np.clip(round(s * (len(qs) - 1)), 0, len(qs) - 1))]
+
+
+def _warm_start(robot, tray_traj, durations, q_seed, reach=None):
     """States and inputs along the tray-level plan: the tray's full pose R(t) R_0 (R_0 the start
-    orientation, so omega and alpha are the plan's), q by 6D IK, q' and q'' by least squares."""
+    orientation, so omega and alpha are the plan's), q by 6D IK, q' and q'' by least squares.
+    Where the IK seeded by the previous node fails (the start's heading, the plan's tilt, a level
+    tray), it is tried again from the reachability path's configuration nearest to the node
+    (``reach``, see :func:`_reach_seed`): that path reached every one of its points with a level
+    tray, and near the workspace's boundary a seed on another branch may not (measured: a
+    0.53 m line at -137 deg azimuth, r = 11 mm, h = 52 mm, reported unreachable at 89 % of the
+    line though its reachability check had passed)."""
     import pinocchio as pin
 
     t = np.concatenate([[0.0], np.cumsum(durations)])
@@ -238,10 +254,8 @@ def _warm_start(robot, tray_traj, durations, q_seed):
         try:
             q = solve_ik_pose(robot, smp.position[k], smp.rotation[k] @ R0, q)
         except Infeasible:  # the start's heading is out of reach here: let the tray turn about its normal
-            try:
-                q, _ = solve_ik(robot, smp.position[k], smp.rotation[k][:, 2], q, null_gain=0.0)
-            except Infeasible:  # the tilt is out of reach (workspace boundary): guess a level tray
-                q, _ = solve_ik(robot, smp.position[k], (0.0, 0.0, 1.0), q, null_gain=0.0)
+            seeds = [q] + [qr for qr in (_reach_seed(reach, smp.position[k]),) if qr is not None]
+            q = _ik_from_seeds(robot, smp.position[k], (smp.rotation[k][:, 2], (0.0, 0.0, 1.0)), seeds)
         J = pin.computeFrameJacobian(model, data, q, fid, ref)
         dq = np.linalg.lstsq(J, np.concatenate([smp.velocity[k], smp.omega[k]]), rcond=1e-9)[0]
         pin.forwardKinematics(model, data, q, dq, np.zeros(NJ))
@@ -250,6 +264,21 @@ def _warm_start(robot, tray_traj, durations, q_seed):
         Q[k], DQ[k], DDQ[k] = q, dq, np.linalg.lstsq(J, rhs, rcond=1e-9)[0]
     Q[0], DQ[0], DDQ[0], DQ[-1], DDQ[-1] = q_seed, 0.0, 0.0, 0.0, 0.0
     return consistent_joint_guess(durations, Q, DQ, DDQ)
+
+
+def _ik_from_seeds(robot, position, normals, seeds):
+    """IK of R at ``position`` with the first reachable of ``normals`` (the plan's tilt, then a
+    level tray: the tilt may be out of reach at the workspace boundary), tried from each of
+    ``seeds`` in turn; if none reaches, raises the :class:`~toptray.errors.Infeasible` of the
+    first seed's last normal (the level tray's)."""
+    failures = []
+    for seed in seeds:
+        for normal in normals:
+            try:
+                return solve_ik(robot, position, normal, seed, null_gain=0.0)[0]
+            except Infeasible as exc:
+                failures.append(exc)
+    raise failures[len(normals) - 1]
 
 
 #: (w_v, w_a) of :func:`consistent_joint_guess`: the joint-velocity and joint-acceleration
@@ -318,7 +347,8 @@ def joint_ratios(robot, durations, Q, DQ, DDQ, jerk) -> dict:
 
 
 def _reference_for_robot(rob, task, q0, tray_traj, N, n_cruise, interior, solver, warm_start, budget: Budget,
-                         rounds: int = 3, compile: bool | None = None, tray_info: dict | None = None, tilt: bool = True):
+                         rounds: int = 3, compile: bool | None = None, tray_info: dict | None = None, tilt: bool = True,
+                         reach=None):
     """Warm start of the robot NLP: the tray-level optimum, re-planned with Cartesian limits
     scaled down by the joint limits' excess along it (velocity limits by the joint-velocity
     excess, acceleration by the acceleration/torque excess, jerk by the jerk/torque-rate
@@ -338,7 +368,7 @@ def _reference_for_robot(rob, task, q0, tray_traj, N, n_cruise, interior, solver
     for i in range(rounds):
         durations, layout_ok = _robot_mesh(tray_traj, N, n_cruise)
         try:
-            states = _warm_start(rob, tray_traj, durations, q0)
+            states = _warm_start(rob, tray_traj, durations, q0, reach)
         except Infeasible as exc:
             if converged:
                 raise
@@ -435,7 +465,7 @@ LAST_RESORT = ("monotone",)
 
 
 def _start_guess(ocp, rob, task, q0, N, n_cruise, interior, solver, start, budget: Budget,
-                 compile: bool | None = None, tilt: bool = True) -> dict:
+                 compile: bool | None = None, tilt: bool = True, reach=None) -> dict:
     """The robot NLP's guess from one start: the tray-level optimum (level if not ``tilt``) from
     the analytic plan ``start`` on the robot's mesh (not refined), made robot-aware by
     :func:`_reference_for_robot`, as a stage-wise vector with its time unit and ramp bound."""
@@ -443,7 +473,7 @@ def _start_guess(ocp, rob, task, q0, N, n_cruise, interior, solver, start, budge
                                         refine=False, time_limit=_tray_time_limit(budget), steep_cold_start=STEEP_COLD_START,
                                         compile=compile, free_middle=WARM_START_FREE_MIDDLE)
     guess = _reference_for_robot(rob, task, q0, tray_traj, N, n_cruise, interior, solver, start, budget,
-                                 compile=compile, tray_info=tray_info, tilt=tilt)
+                                 compile=compile, tray_info=tray_info, tilt=tilt, reach=reach)
     durations, layout_ok, (Q, DQ, DDQ, jerk), guess_limits = guess
     X0 = np.column_stack([Q, DQ, DDQ, np.append(durations, durations[-1])])
     U0 = np.column_stack([jerk, np.append(np.diff(durations), 0.0)])
@@ -582,7 +612,7 @@ def plan_robot(task: Task, *, robot="panda", start_q=None, tray_offset: float = 
     q0 = start_configuration(rob, start_q)
     p0, _ = tray_pose(rob, q0)
     task = task.replace(start=p0)
-    reachability(rob, task, q0)
+    reach = (task.start, task.delta, reachability(rob, task, q0))  # (seeds of the warm start's IK)
 
     t0 = time.monotonic()
     try:
@@ -607,7 +637,7 @@ def plan_robot(task: Task, *, robot="panda", start_q=None, tray_offset: float = 
                 break
             if start not in guesses:
                 guesses[start] = _start_guess(ocp, rob, task, q0, N, n_cruise, interior, solver, start, budget, compile,
-                                              tilt)
+                                              tilt, reach)
             g = guesses[start]
             if budget.out_of_time:  # (the tray-level plans of the guess took the rest)
                 break
