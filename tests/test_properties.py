@@ -200,7 +200,10 @@ def test_level_robot_plans_verified_or_explained_and_never_faster_than_the_s_cur
     runs to the 600-iteration cap (the tilting NLP converges in 56 iterations there, and the
     level NLP too once its level rows are dropped, but not with a band of 1e-5 at the nodes in
     place of the equalities, nor with 1e-4 at the interior points); the plan then ends feasible
-    or failed, as the contract allows, after 80-110 s."""
+    or failed, as the contract allows, after 80-110 s. And a 0.53 m line reported infeasible
+    although it is reachable (the warm start's IK, now also seeded from the reachability path:
+    test_robot_plan's test of it). Release profile, 20 tasks: 17 optimal, 2 feasible (that 2 cm
+    line), 1 infeasible (that line, before the fix), none faster than the S-curve."""
     res = judged(task, "optimal", robot="panda", tilt=False)
     if res.ok:
         scurve = judged(task, "scurve")  # (the S-curve depends on the line's direction and length only)
