@@ -2,17 +2,18 @@
 
 The benchmarks' machine (a shared VM with 2 vCPUs) changes speed by a factor of 2-2.5 for
 seconds to minutes at a time, with nothing else of ours running on it. Measured on 2026-12-17,
-a probe and a timing of the compiled robot Hessian's node part (22 evaluations) every 2 s for
-two minutes, 70 pairs: the Hessian part took either 1.30-1.54 ms or 2.5-4.0 ms, the state
-switching every few seconds; the probe read 0.78-0.86 ms with the first in 17 of 21 pairs,
-0.98-1.32 ms with the second in all 49 (so a probe above about 0.95 ms marks the slow state). (Straight-line compiled
-code suffers most; CasADi's virtual machine, a small loop, less.) The benchmarks interleave
-their variants so that their ratios stay fair (:func:`toptray.bench.solver.interleaved_plans`),
-but an absolute time such as a solve-time target can only be read with the machine's speed at
-the time. :func:`machine_probe` times a fixed, deterministic CPU-bound workload (one evaluation
-of an SX function of about 200k scalar operations in CasADi's virtual machine, the kind of code
-the tray-level NLP evaluates) so that a benchmark can print it next to its times: the same
-probe value means the same machine speed, on this machine.
+a probe and a timing of the compiled robot Hessian's node part (22 evaluations) every 2 s or
+so, 70 pairs in two runs: the Hessian part took either 1.30-1.54 ms (20 pairs) or 2.5-4.0 ms
+(49; one took 1.95 ms), the state switching every few seconds; the probe read 0.78-0.86 ms
+with the first in 16 of the 20 pairs, 0.97-1.32 ms with the second in all 49 (so a probe above
+about 0.95 ms marks the slow state; straight-line compiled code suffers most, CasADi's virtual
+machine, a small loop, less). The benchmarks interleave their variants so that their ratios
+stay fair (:func:`toptray.bench.solver.interleaved_plans`), but an absolute time such as a
+solve-time target can only be read with the machine's speed at the time. :func:`machine_probe`
+times a fixed, deterministic CPU-bound workload (one evaluation of an SX function of about 200k
+scalar operations in CasADi's virtual machine, the kind of code the tray-level NLP evaluates)
+so that a benchmark can print it next to its times: the same probe value means the same
+machine speed, on this machine.
 """
 
 from __future__ import annotations
