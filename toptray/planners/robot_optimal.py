@@ -254,7 +254,8 @@ def _warm_start(robot, tray_traj, durations, q_seed, reach=None):
         try:
             q = solve_ik_pose(robot, smp.position[k], smp.rotation[k] @ R0, q)
         except Infeasible:  # the start's heading is out of reach here: let the tray turn about its normal
-            seeds = [q] + [qr for qr in (_reach_seed(reach, smp.position[k]),) if qr is not None]
+            from_path = _reach_seed(reach, smp.position[k])
+            seeds = [q] if from_path is None else [q, from_path]
             q = _ik_from_seeds(robot, smp.position[k], (smp.rotation[k][:, 2], (0.0, 0.0, 1.0)), seeds)
         J = pin.computeFrameJacobian(model, data, q, fid, ref)
         dq = np.linalg.lstsq(J, np.concatenate([smp.velocity[k], smp.omega[k]]), rcond=1e-9)[0]
