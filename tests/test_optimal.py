@@ -573,6 +573,23 @@ def test_a_solve_stopped_at_the_acceptable_level_is_not_converged():
         assert sol.success is (status == "Solve_Succeeded")
 
 
+
+def test_a_solve_rejected_before_its_first_iteration_reports_none():
+    """IPOPT rejects a linear solver it cannot load (HSL's MA27, which CasADi's wheel lacks) when
+    the solve starts, before iterating; CasADi's ``iter_count`` is then not set (garbage such as
+    10878976). The raw solution says 0 iterations and not converged."""
+    from toptray.ocp import NOT_STARTED_STATUSES, TrayOCP
+    from toptray.planners.optimal import _cold_guess
+
+    task = paper_task()
+    ocp = TrayOCP(6, 2, "ipopt", (("ipopt.linear_solver", "ma27"), ("ipopt.hsllib", "/nonexistent/libhsl.so")))
+    X0, U0 = _cold_guess(ocp, task)
+    params = ocp.params(task, task.margin, task.limits, h_ref=task.distance / task.limits.velocity / 6)
+    lbx, ubx = ocp.bounds(task, task.limits)
+    sol = ocp.solve(params, lbx, ubx, ocp.pack(X0, U0), attempt="newton")
+    assert sol.return_status in NOT_STARTED_STATUSES
+    assert sol.iterations == 0 and not sol.success
+
 def _squat_low_friction_task():
     """Found by the property suite (rounded): a squat (h = 20 mm), low-friction cylinder on a
     1 m line 23 deg downwards, where tilting shortens the S-curve by about a third."""

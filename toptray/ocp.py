@@ -392,6 +392,22 @@ def converged(stats: dict) -> bool:
     return bool(stats.get("success", False)) and stats.get("return_status") != ACCEPTABLE_STATUS
 
 
+#: IPOPT return statuses of a solve that stopped before its first iteration (its options or
+#: problem rejected): CasADi's ``iter_count`` is then not set, and reads as whatever was in
+#: memory (seen: 10878976 with ``linear_solver ma27`` and no HSL library)
+NOT_STARTED_STATUSES = ("Invalid_Option", "Invalid_Problem_Definition", "Not_Enough_Degrees_Of_Freedom",
+                        "Insufficient_Memory")
+
+
+def iterations(stats: dict) -> int:
+    """The iterations of a solve from the solver's ``stats``: ``iter_count``, 0 for a solve that
+    stopped before iterating (:data:`NOT_STARTED_STATUSES`), -1 where the stats have none (a
+    crashed or killed solve)."""
+    if stats.get("return_status") in NOT_STARTED_STATUSES:
+        return 0
+    return int(stats.get("iter_count", -1))
+
+
 def scaled_solve(solver, w0, lbx, ubx, sc, params, lbg, ubg, lam=None, deadline=None):
     """Call ``solver`` on the scaled variables (physical = scaled * ``sc``) from the physical
     guess ``w0`` clipped to its bounds; ``lam`` = (lam_x, lam_g) of a previous solve, if any;
@@ -776,7 +792,7 @@ class TrayOCP:
             residuals[name] = float(max(0.0, -np.min(path[:, :, i])))
         status = stats.get("return_status", "unknown")
         return RawSolution(
-            X, U, converged(stats), str(status), int(stats.get("iter_count", -1)), wall,
+            X, U, converged(stats), str(status), iterations(stats), wall,
             f, w, lam_x, lam_g, residuals,
         )
 

@@ -67,7 +67,7 @@ import numpy as np
 from ..compiled import renamed, stage_library
 from ..deadline import IterationDeadline
 from ..model import Cylinder
-from ..ocp import NO_PARAMETER_MULTIPLIERS, ROBUST_OPTIONS, WARM_START_OPTIONS, converged, scaled_solve, solver_variant
+from ..ocp import NO_PARAMETER_MULTIPLIERS, ROBUST_OPTIONS, WARM_START_OPTIONS, converged, iterations, scaled_solve, solver_variant
 from ..physics import contact_state
 from ..stagewise import (derivation_key, final_derivatives, mapped_constraints, stage_derivatives,
                          stage_part_derivatives, stagewise_hessian, stagewise_jacobian)
@@ -528,7 +528,7 @@ class RobotOCP:
                                                                  lam if warm else None)
         return {
             "X": w[self._xi], "U": w[self._ui], "w": w, "success": converged(stats),
-            "status": str(stats.get("return_status", "unknown")), "iterations": int(stats.get("iter_count", -1)),
+            "status": str(stats.get("return_status", "unknown")), "iterations": iterations(stats),
             "solve_time": wall, "lam": (lam_x, lam_g),
             "dynamics_residual": float(np.max(np.abs(gval[self._gap_rows]))),
             "residuals": self.residuals(gval, lbg, ubg),
