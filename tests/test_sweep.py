@@ -65,9 +65,11 @@ def test_an_output_with_other_columns_is_refused_and_left_as_it_was(tmp_path, ca
 
 
 def test_a_variant_sweep_writes_its_columns_and_keeps_tilted_and_level_rows_apart(tmp_path, capsys, monkeypatch):
-    """``--no-tilt`` and ``--compile`` sweeps of optimal plans write the columns robot,
-    tray_offset, tilt, which are part of a row's key: the level and the tilted plan of a task are
-    two rows of one file, and a plain sweep (other columns) is refused on it."""
+    """A ``--no-tilt`` sweep of optimal plans writes the columns robot, tray_offset, tilt, which
+    are part of a row's key; a plain sweep (here ``--compile``, the same plans as compiled code)
+    into that file writes them too, so the level and the tilted plan of a task are two rows of one
+    file and neither resumes the other; a ``--no-tilt`` sweep is refused on a plain file (its
+    rows could not say they are level)."""
     from toptray import paper_task, plan
 
     monkeypatch.setenv("TOPTRAY_CACHE", str(tmp_path / "cache"))  # --compile compiles here, not in the user's cache
@@ -77,6 +79,7 @@ def test_a_variant_sweep_writes_its_columns_and_keeps_tilted_and_level_rows_apar
     assert cli.main(base + ["--no-tilt"]) == 0
     assert cli.main(base + ["--compile"]) == 0
     assert cli.main(base + ["--no-tilt"]) == 0 and "nothing new" in capsys.readouterr().out
+    assert cli.main(base) == 0 and "nothing new" in capsys.readouterr().out
     r = rows(out)
     assert list(r[0])[-3:] == ["robot", "tray_offset", "tilt"]
     assert sorted((x["dx"], x["tilt"]) for x in r) == [("0.2", "False"), ("0.2", "True"), ("0.3", "False"), ("0.3", "True")]
@@ -87,9 +90,17 @@ def test_a_variant_sweep_writes_its_columns_and_keeps_tilted_and_level_rows_apar
         # the level optimum is the exact S-curve (0.2 %: the --no-tilt criterion of test_optimal);
         # tilting pays on a horizontal line
         assert abs(level / scurve - 1) <= 2e-3 and tilted < level
-    before = out.read_text()
-    assert cli.main(base) == 2 and "columns" in capsys.readouterr().err
-    assert out.read_text() == before
+    # a sweep of analytic plans into the same file: no tilt cell (they have no such option)
+    assert cli.main(["sweep", "--grid", "dx=0.2", "--method", "scurve", "--out", str(out), "--jobs", "1"]) == 0
+    assert [x["tilt"] for x in rows(out) if x["method"] == "scurve"] == [""]
+
+    plain = tmp_path / "plain.csv"
+    assert cli.main([*base[:-4], "--out", str(plain), "--jobs", "1", "--compile"]) == 0
+    assert list(rows(plain)[0])[-1] == "message"  # (--compile alone: no variant columns)
+    assert cli.main([*base[:-4], "--out", str(plain), "--jobs", "1"]) == 0 and "nothing new" in capsys.readouterr().out
+    before = plain.read_text()
+    assert cli.main([*base[:-4], "--out", str(plain), "--jobs", "1", "--no-tilt"]) == 2
+    assert "columns" in capsys.readouterr().err and plain.read_text() == before
 
 
 def test_a_robot_sweep_plans_with_the_robot_options(tmp_path, capsys, monkeypatch):

@@ -9,12 +9,15 @@ the output file are skipped, so an interrupted sweep resumes. A task that is inv
 with status ``invalid`` and the reason; a malformed spec or file is an input error (exit 2).
 
 A sweep of ``optimal`` plans with a variant (``variant``: ``robot`` "panda" or None,
-``tray_offset`` [m], ``tilt``, ``compile``; the CLI's ``--robot``, ``--tray-offset``,
-``--no-tilt``, ``--compile``) writes the columns :data:`VARIANT_COLUMNS` after the others, and
-they are part of a row's key: a file of plain sweeps and one of variant sweeps have different
-headers, and neither resumes the other (:class:`~toptray.bench.table.ResultTable` refuses a
-file with other columns). A robot plan's line starts where the Panda's ready configuration
-puts the object (the task's dx, dy, dz from there).
+``tray_offset`` [m], ``tilt``; the CLI's ``--robot``, ``--tray-offset``, ``--no-tilt``) writes
+the columns :data:`VARIANT_COLUMNS` after the others, and they are part of a row's key. A plain
+sweep writes them too into a file that has them (its rows: no robot, tilted), so the tilted and
+the level plans of a task can share a file; a variant sweep is refused on a file without them
+(:class:`~toptray.bench.table.ResultTable` refuses a file with other columns), whose rows could
+not say which plan they are. ``compile`` (``--compile``) evaluates the same NLP as compiled
+code, so the same plans: it is neither a variant nor a column, and a compiled sweep resumes a
+plain one. A robot plan's line starts where the Panda's ready configuration puts the object
+(the task's dx, dy, dz from there).
 """
 
 from __future__ import annotations
@@ -90,23 +93,42 @@ def read_tasks(path: str) -> list[dict]:
     return tasks
 
 
-def _variant_cells(variant: dict) -> dict:
-    """The VARIANT_COLUMNS cells of a variant (empty robot and tray offset for a tray-level one)."""
-    return {"robot": variant.get("robot") or "", "tray_offset": variant.get("tray_offset"), "tilt": variant.get("tilt", True)}
+def is_variant(variant: dict | None) -> bool:
+    """Whether ``variant`` changes the plans (a robot, or the tray kept level), so that its rows
+    need the VARIANT_COLUMNS to say which plan they are; ``compile`` alone does not."""
+    return bool(variant) and (bool(variant.get("robot")) or not variant.get("tilt", True))
 
 
-def _key(task: dict, method: str, variant: dict | None = None) -> tuple:
-    cells = _variant_cells(variant) if variant else {}
+def has_variant_columns(path: str) -> bool:
+    """Whether the CSV at ``path`` exists with the VARIANT_COLUMNS at its end (a variant sweep's)."""
+    if not os.path.isfile(path) or os.path.getsize(path) == 0:
+        return False
+    with open(path, newline="") as f:
+        header = next(csv.reader(f), [])
+    return header[-len(VARIANT_COLUMNS):] == VARIANT_COLUMNS
+
+
+def _variant_cells(variant: dict, method: str) -> dict:
+    """The VARIANT_COLUMNS cells of a variant (empty robot and tray offset for a tray-level one;
+    an empty tilt for the analytic methods, which have no such option)."""
+    return {"robot": variant.get("robot") or "", "tray_offset": variant.get("tray_offset"),
+            "tilt": variant.get("tilt", True) if method == "optimal" else None}
+
+
+def _key(task: dict, method: str, variant: dict, columns: bool) -> tuple:
+    cells = _variant_cells(variant, method) if columns else {}
     return (*(fmt(task[k]) for k in TASK_KEYS), method, *(fmt(cells[k]) for k in cells))
 
 
-def plan_one(task: dict, method: str, variant: dict | None = None) -> dict:
+def plan_one(task: dict, method: str, variant: dict | None = None, columns: bool = False) -> dict:
     """One output row (run in a worker process); ``variant``: the options of an optimal plan
-    (see the module docstring), None for the planner's defaults."""
+    (see the module docstring), None for the planner's defaults; ``columns``: with the
+    VARIANT_COLUMNS cells."""
     from . import plan
     from .model import Cylinder, Task
 
-    row = {**task, "method": method, **(_variant_cells(variant) if variant else {})}
+    variant = variant or {}
+    row = {**task, "method": method, **(_variant_cells(variant, method) if columns else {})}
     options = {}
     if variant:
         options = {"tilt": variant.get("tilt", True)}
@@ -129,15 +151,17 @@ def plan_one(task: dict, method: str, variant: dict | None = None) -> dict:
 def run_sweep(tasks: list[dict], methods, out: str, jobs: int = 1, variant: dict | None = None) -> dict:
     """Run every (task, method) not yet in ``out`` (with the optimal plans' ``variant``, if any);
     returns counts by status of the new rows."""
-    extra = VARIANT_COLUMNS if variant else []
+    variant = variant or {}
+    columns = is_variant(variant) or has_variant_columns(out)
+    extra = VARIANT_COLUMNS if columns else []
     table = ResultTable(out, OUT_COLUMNS + extra, [*TASK_KEYS, "method", *extra])
     done = table.done()
-    todo = [(t, m) for t in tasks for m in methods if _key(t, m, variant) not in done]
+    todo = [(t, m) for t in tasks for m in methods if _key(t, m, variant, columns) not in done]
     total, finished = len(tasks) * len(methods), len(tasks) * len(methods) - len(todo)
     progress(finished, total, "sweep")
     counts: dict = {}
     if jobs <= 1:
-        results = (plan_one(t, m, variant) for t, m in todo)
+        results = (plan_one(t, m, variant, columns) for t, m in todo)
         for row in results:
             table.append(row)
             counts[row["status"]] = counts.get(row["status"], 0) + 1
@@ -145,7 +169,7 @@ def run_sweep(tasks: list[dict], methods, out: str, jobs: int = 1, variant: dict
             progress(finished, total, "sweep")
         return counts
     with ProcessPoolExecutor(max_workers=jobs) as pool:
-        futures = [pool.submit(plan_one, t, m, variant) for t, m in todo]
+        futures = [pool.submit(plan_one, t, m, variant, columns) for t, m in todo]
         for fut in as_completed(futures):
             row = fut.result()
             table.append(row)
