@@ -183,13 +183,14 @@ def test_robot_plans_verified_or_explained(task):
 #: how much faster than the S-curve a level robot plan may be (see LEVEL_FASTER_TOL of
 #: test_robot_plan): a lean of LEVEL_BAND (1e-5 rad) is a fraction 1e-5 h_com / r of the
 #: tipping-limited acceleration, 6.7e-4 for the slimmest object of robot_tasks (3 mm, 0.4 m),
-#: half that in the duration; 1e-3 covers it with room
+#: half that in the duration; 1e-3 covers it with room. A plan solved with the relaxed band
+#: (``info["level_band"]``, ten times as wide) may lean ten times as far: ten times this
 LEVEL_FASTER_TOL = 1e-3
 
 
 @pytest.mark.slow
 @pytest.mark.skipif(PROFILE != "release", reason="release profile only: its first example (a 2 cm line, r = 3 mm, "
-                    "h = 5 cm) runs every robot try to the iteration cap, about 100 s")
+                    "h = 5 cm) runs its first robot try to the iteration cap, about 40 s")
 @examples(2)
 @given(robot_tasks())
 def test_level_robot_plans_verified_or_explained_and_never_faster_than_the_s_curve(task):
@@ -197,18 +198,24 @@ def test_level_robot_plans_verified_or_explained_and_never_faster_than_the_s_cur
     verified one is never faster than a feasible S-curve of the same line: the level-tray time
     optimum under the same limits and contact conditions, which the arm can only slow down.
     Found by it: on a 2 cm line with a 3 mm x 5 cm cylinder every try of the level robot NLP
-    runs to the 600-iteration cap (the tilting NLP converges in 56 iterations there, and the
+    ran to the 600-iteration cap (the tilting NLP converges in 56 iterations there, and the
     level NLP too once its level rows are dropped, but not with a band of 1e-5 at the nodes in
-    place of the equalities, nor with 1e-4 at the interior points); the plan then ends feasible
-    or failed, as the contract allows, after 80-110 s. And a 0.53 m line reported infeasible
-    although it is reachable (the warm start's IK, now also seeded from the reachability path:
-    test_robot_plan's test of it). Release profile, 20 tasks: 17 optimal, 2 feasible (that 2 cm
-    line), 1 infeasible (that line, before the fix), none faster than the S-curve."""
+    place of the equalities, nor with 1e-4 at the interior points); the plan then ended feasible
+    or failed, as the contract allows, after 80-160 s. Now its second try relaxes the band to
+    1e-4 everywhere (toptray.planners.robot_optimal.RELAXED_LEVEL_TRY) and converges: optimal
+    after 38 s, 0.29 % slower than the S-curve. And a 0.53 m line reported infeasible although
+    it is reachable (the warm start's IK, now also seeded from the reachability path:
+    test_robot_plan's test of it). Release profile, 20 tasks, before the relaxed band: 17
+    optimal, 2 feasible (that 2 cm line), 1 infeasible (that line, before the fix), none faster
+    than the S-curve."""
+    from toptray.robot.ocp import LEVEL_BAND
+
     res = judged(task, "optimal", robot="panda", tilt=False)
     if res.ok:
         scurve = judged(task, "scurve")  # (the S-curve depends on the line's direction and length only)
         if scurve.ok:
-            assert res.duration >= scurve.duration * (1 - LEVEL_FASTER_TOL)
+            tol = LEVEL_FASTER_TOL * res.info["level_band"] / LEVEL_BAND
+            assert res.duration >= scurve.duration * (1 - tol)
 
 
 # --- monotonicity: more room never makes a plan slower ------------------------------------

@@ -865,8 +865,9 @@ def test_a_level_tray_robot_plan_keeps_the_tray_level_and_is_never_faster_than_t
 def test_the_level_tray_nlp_holds_the_normal_vertical_at_every_point():
     """The level rows of RobotOCP(level=True), after all the others in every stage: equalities at
     the nodes, free at the fixed first node, LEVEL_BAND at the nodes 1 and K - 1 (next to the
-    rest states, like the line) and at the interior points; a tilting NLP has none."""
-    from toptray.robot.ocp import LEVEL_BAND, NXS, free_line_nodes, get_robot_ocp
+    rest states, like the line) and at the interior points; a tilting NLP has none. With the
+    relaxed band, that band at every node but the first and at the interior points."""
+    from toptray.robot.ocp import LEVEL_BAND, LEVEL_RELAXED_BAND, NXS, free_line_nodes, get_robot_ocp
 
     tilting, level = (get_robot_ocp(0.05, 6, 2, 4, "ipopt", "stagewise", lv) for lv in (False, True))
     assert level.n_path == tilting.n_path + 2 * (1 + level.interior) and tilting.n_level == 0
@@ -885,6 +886,53 @@ def test_the_level_tray_nlp_holds_the_normal_vertical_at_every_point():
         keep[k * rows + rows - level.n_level:(k + 1) * rows] = False
     lbt, ubt = tilting.constraint_bounds(np.zeros(3))
     assert np.array_equal(lbg[keep], lbt) and np.array_equal(ubg[keep], ubt)
+    # the relaxed band (RELAXED_LEVEL_TRY): that band at every level row but the first node's
+    lbr, ubr = level.constraint_bounds(np.zeros(3), level_band=LEVEL_RELAXED_BAND)
+    assert np.array_equal(lbr[keep], lbt) and np.array_equal(ubr[keep], ubt)
+    for k in range(level.K):
+        first = k * rows + rows - level.n_level
+        node, inner = slice(first, first + 2), slice(first + 2, first + level.n_level)
+        expect = np.inf if k == 0 else LEVEL_RELAXED_BAND
+        assert np.all(lbr[node] == -expect) and np.all(ubr[node] == expect), k
+        assert np.all(lbr[inner] == -LEVEL_RELAXED_BAND) and np.all(ubr[inner] == LEVEL_RELAXED_BAND), k
+
+
+def test_a_level_plan_whose_first_try_fails_is_solved_with_the_relaxed_band_and_keeps_it(tmp_path, capsys, monkeypatch):
+    """A level NLP whose first try fails (here made to: on a 2 cm line with a 3 mm x 5 cm
+    cylinder every try at LEVEL_BAND runs to the iteration cap, 34 s each) is tried next with
+    the level rows within LEVEL_RELAXED_BAND (RELAXED_LEVEL_TRY, the first try's solver); its
+    tightening rounds keep that band, and the plan says so. Judged on the exported CSV: the
+    independent check passes and the tray stays within LEVEL_TILT_DEG of vertical (the band
+    allows sqrt(2) 1e-4 rad = 0.008 deg at the constraint points)."""
+    from toptray.planners.robot_optimal import RELAXED_LEVEL_TRY
+    from toptray.robot.ocp import LEVEL_BAND, LEVEL_RELAXED_BAND, RobotOCP
+
+    real_solve, calls = RobotOCP.solve, []
+
+    def first_try_fails(self, *args, **kwargs):
+        sol = real_solve(self, *args, **kwargs)
+        calls.append(kwargs.get("level_band"))
+        if len(calls) == 1:
+            assert kwargs["level_band"] == LEVEL_BAND
+            sol = {**sol, "success": False, "status": "Maximum_Iterations_Exceeded"}
+        return sol
+
+    monkeypatch.setattr(RobotOCP, "solve", first_try_fails)
+    out_csv = tmp_path / "relaxed.csv"
+    code, out, err = run(["plan", "--robot", "panda", "--no-tilt", "--json", "--out", str(out_csv)], capsys)
+    assert code == 0, err
+    obj = json.loads(out)
+    rounds = obj["info"]["rounds"]
+    assert rounds[0]["attempt"] == "kkt-error" and not rounds[0]["success"] and rounds[0]["level_band"] == LEVEL_BAND
+    assert rounds[1]["attempt"] == RELAXED_LEVEL_TRY and rounds[1]["success"]
+    assert len(rounds) >= 3 and all(r["level_band"] == LEVEL_RELAXED_BAND for r in rounds[1:])  # (a tightening round)
+    assert obj["status"] == "optimal" and obj["check_passed"] and obj["info"]["level_band"] == LEVEL_RELAXED_BAND
+    cols = read_csv(out_csv)
+    qx, qy = np.asarray(cols["qx"]), np.asarray(cols["qy"])
+    normal_z = 1 - 2 * (qx**2 + qy**2)
+    assert np.degrees(np.arccos(np.clip(normal_z, -1.0, 1.0))).max() <= LEVEL_TILT_DEG
+    code, out, err = run(["check", str(out_csv), "--robot", "panda", "--json"], capsys)
+    assert code == 0 and json.loads(out)["passed"], err
 
 
 def test_the_plot_of_a_robot_plan_measures_progress_from_the_robot_s_start(tmp_path, capsys, monkeypatch):

@@ -144,6 +144,16 @@ INNER_LINE_BAND = 1e-5
 #: same reason: near rest the rows of neighbouring points are nearly dependent): 1e-5, a tilt of
 #: 0.0006 deg, which moves the paper cylinder's centre of pressure by 0.01 % of its radius
 LEVEL_BAND = 1e-5
+#: the band [rad] of the level rows in the one try of a level NLP that relaxes them
+#: (:data:`toptray.planners.robot_optimal.RELAXED_LEVEL_TRY`, after a first try that failed),
+#: at every point where LEVEL_BAND or an equality holds otherwise; a tilt of at most
+#: sqrt(2) 1e-4 rad = 0.008 deg. Found by the release property profile: on a 2 cm line with a
+#: 3 mm x 5 cm cylinder every try at LEVEL_BAND ran to the 600-iteration cap (its dual
+#: infeasibility rose to 1e8 with the Hessian regularization at 1e12: nearly dependent level
+#: rows on so short a motion), the plan failed after 163 s; with 1e-4 it converged in 86 + 11
+#: iterations (4 s), and so did 0.03 m and 0.05 m lines. Not the default: on the 0.5 m x line
+#: 1e-4 everywhere took 1245 iterations against 239
+LEVEL_RELAXED_BAND = 1e-4
 #: the rows a level-tray NLP appends to a stage's path rows: (n_x, n_y) at the node, then at each
 #: interior point
 LEVEL_ROW_NAMES = ("level", "level")
@@ -456,7 +466,11 @@ class RobotOCP:
         lbx[last_[NJ:3 * NJ]] = ubx[last_[NJ:3 * NJ]] = 0.0
         return lbx, ubx
 
-    def constraint_bounds(self, end_position, velocity_scale: float = 1.0, position_margin=0.0):
+    def constraint_bounds(self, end_position, velocity_scale: float = 1.0, position_margin=0.0,
+                          level_band: float = LEVEL_BAND):
+        """(lbg, ubg) of the rows; ``level_band`` [rad]: the level NLP's band of the level rows at
+        the interior points and the nodes 1 and K - 1 (:data:`LEVEL_BAND`), and at the other nodes
+        too where it is wider (:data:`LEVEL_RELAXED_BAND`) in place of their equalities."""
         lim = self.robot.limits
         inf = np.inf
         d = INNER_LINE_BAND
@@ -465,10 +479,12 @@ class RobotOCP:
         hi_in = np.concatenate([[d, d], np.full(8, inf), lim.position_max - pm, vs * np.ones(NJ)])
         lo_pt = np.concatenate([[0.0, 0.0], lo_in[2:NCOMMON], -np.ones(NJ), [0.0, 0.0], -np.ones(NJ)])
         hi_pt = np.concatenate([[0.0, 0.0], hi_in[2:NCOMMON], np.ones(NJ), [inf, inf], np.ones(NJ)])
-        # level rows (level NLP): equalities at the node, LEVEL_BAND at the interior points
-        b = LEVEL_BAND
-        lo_lv = np.concatenate([[0.0, 0.0], np.full(self.n_level - 2, -b)]) if self.level else np.zeros(0)
-        hi_lv = np.concatenate([[0.0, 0.0], np.full(self.n_level - 2, b)]) if self.level else np.zeros(0)
+        # level rows (level NLP): equalities at the node, LEVEL_BAND at the interior points (a
+        # relaxed band: that band at the nodes too)
+        b = level_band
+        node_b = b if b > LEVEL_BAND else 0.0
+        lo_lv = np.concatenate([[-node_b, -node_b], np.full(self.n_level - 2, -b)]) if self.level else np.zeros(0)
+        hi_lv = np.concatenate([[node_b, node_b], np.full(self.n_level - 2, b)]) if self.level else np.zeros(0)
         stage_lo = np.concatenate([np.zeros(NXS), lo_pt, np.tile(lo_in, self.interior), lo_lv])
         stage_hi = np.concatenate([np.zeros(NXS), hi_pt, np.tile(hi_in, self.interior), hi_lv])
         end = np.concatenate([end_position, [0.0, 0.0]])
@@ -512,15 +528,17 @@ class RobotOCP:
         return {name: float(np.max(excess[rows])) for name, rows in self._row_groups.items()}
 
     def solve(self, params, lbx, ubx, end_position, w0, lam=None, velocity_scale: float = 1.0,
-              attempt: str = "kkt-error", position_margin=0.0, time_left: float = np.inf):
+              attempt: str = "kkt-error", position_margin=0.0, time_left: float = np.inf,
+              level_band: float = LEVEL_BAND):
         """Solve from the physical guess w0, with the primal-dual warm start of
         :attr:`warm_solver` if multipliers ``lam`` are given, else with the solver of
         ``attempt`` (:meth:`attempt_solver`); ``time_left`` [s]: IPOPT stops between two
         iterations once it has passed (status :data:`~toptray.deadline.TIME_UP_STATUS`, the last
-        iterate kept). Returns a dict with X, U, status and statistics."""
+        iterate kept); ``level_band``: see :meth:`constraint_bounds`. Returns a dict with X, U,
+        status and statistics."""
         h_ref = params[-1]
         sc = self.scale_vector(h_ref)
-        lbg, ubg = self.constraint_bounds(end_position, velocity_scale, position_margin)
+        lbg, ubg = self.constraint_bounds(end_position, velocity_scale, position_margin, level_band)
         warm = lam is not None
         solver = self.warm_solver if warm else self.attempt_solver(attempt)
         with self._deadline.within(time_left):
