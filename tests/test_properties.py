@@ -184,13 +184,13 @@ def test_robot_plans_verified_or_explained(task):
 #: test_robot_plan): a lean of LEVEL_BAND (1e-5 rad) is a fraction 1e-5 h_com / r of the
 #: tipping-limited acceleration, 6.7e-4 for the slimmest object of robot_tasks (3 mm, 0.4 m),
 #: half that in the duration; 1e-3 covers it with room. A plan solved with the relaxed band
-#: (``info["level_band"]``, ten times as wide) may lean ten times as far: ten times this
+#: (``info["level_band"]``, ten times as wide, LEVEL_TRIES) may lean ten times as far: ten times this
 LEVEL_FASTER_TOL = 1e-3
 
 
 @pytest.mark.slow
 @pytest.mark.skipif(PROFILE != "release", reason="release profile only: its first example (a 2 cm line, r = 3 mm, "
-                    "h = 5 cm) runs its first robot try to the iteration cap, about 40 s")
+                    "h = 5 cm) runs two robot tries to the iteration cap, about 55 s")
 @examples(2)
 @given(robot_tasks())
 def test_level_robot_plans_verified_or_explained_and_never_faster_than_the_s_curve(task):
@@ -201,9 +201,10 @@ def test_level_robot_plans_verified_or_explained_and_never_faster_than_the_s_cur
     ran to the 600-iteration cap (the tilting NLP converges in 56 iterations there, and the
     level NLP too once its level rows are dropped, but not with a band of 1e-5 at the nodes in
     place of the equalities, nor with 1e-4 at the interior points); the plan then ended feasible
-    or failed, as the contract allows, after 80-160 s. Now its second try relaxes the band to
-    1e-4 everywhere (toptray.planners.robot_optimal.RELAXED_LEVEL_TRY) and converges: optimal
-    after 38 s, 0.29 % slower than the S-curve. And a 0.53 m line reported infeasible although
+    or failed, as the contract allows, after 80-160 s. The cause: its optimum has no cruise, and
+    the node equalities at the ends of the collapsed intervals nearly repeat each other. Now its
+    third try bands those rows (toptray.planners.robot_optimal.LEVEL_TRIES, "cruise bands") and
+    converges: optimal after 56 s, 0.56 % slower than the S-curve. And a 0.53 m line reported infeasible although
     it is reachable (the warm start's IK, now also seeded from the reachability path:
     test_robot_plan's test of it). Release profile, 20 tasks, before the relaxed band: 17
     optimal, 2 feasible (that 2 cm line), 1 infeasible (that line, before the fix), none faster

@@ -865,9 +865,11 @@ def test_a_level_tray_robot_plan_keeps_the_tray_level_and_is_never_faster_than_t
 def test_the_level_tray_nlp_holds_the_normal_vertical_at_every_point():
     """The level rows of RobotOCP(level=True), after all the others in every stage: equalities at
     the nodes, free at the fixed first node, LEVEL_BAND at the nodes 1 and K - 1 (next to the
-    rest states, like the line) and at the interior points; a tilting NLP has none. With the
-    relaxed band, that band at every node but the first and at the interior points."""
-    from toptray.robot.ocp import LEVEL_BAND, LEVEL_RELAXED_BAND, NXS, free_line_nodes, get_robot_ocp
+    rest states, like the line) and at the interior points; a tilting NLP has none. Their other
+    forms (LEVEL_ROWS): the relaxed band at every node but the first and at the interior points;
+    the cruise bands at the ends of the intervals that collapse on short lines.""" 
+    from toptray.robot.ocp import (COLLAPSING_BLOCKS, INNER_LINE_BAND, LEVEL_BAND, LEVEL_RELAXED_BAND, NXS,
+                                   free_line_nodes, get_robot_ocp)
 
     tilting, level = (get_robot_ocp(0.05, 6, 2, 4, "ipopt", "stagewise", lv) for lv in (False, True))
     assert level.n_path == tilting.n_path + 2 * (1 + level.interior) and tilting.n_level == 0
@@ -886,8 +888,8 @@ def test_the_level_tray_nlp_holds_the_normal_vertical_at_every_point():
         keep[k * rows + rows - level.n_level:(k + 1) * rows] = False
     lbt, ubt = tilting.constraint_bounds(np.zeros(3))
     assert np.array_equal(lbg[keep], lbt) and np.array_equal(ubg[keep], ubt)
-    # the relaxed band (RELAXED_LEVEL_TRY): that band at every level row but the first node's
-    lbr, ubr = level.constraint_bounds(np.zeros(3), level_band=LEVEL_RELAXED_BAND)
+    # the relaxed form: LEVEL_RELAXED_BAND at every level row but the first node's
+    lbr, ubr = level.constraint_bounds(np.zeros(3), level_rows="relaxed")
     assert np.array_equal(lbr[keep], lbt) and np.array_equal(ubr[keep], ubt)
     for k in range(level.K):
         first = k * rows + rows - level.n_level
@@ -895,44 +897,89 @@ def test_the_level_tray_nlp_holds_the_normal_vertical_at_every_point():
         expect = np.inf if k == 0 else LEVEL_RELAXED_BAND
         assert np.all(lbr[node] == -expect) and np.all(ubr[node] == expect), k
         assert np.all(lbr[inner] == -LEVEL_RELAXED_BAND) and np.all(ubr[inner] == LEVEL_RELAXED_BAND), k
+    # the cruise bands: the line and level rows of the nodes that end an A1, C or D0 interval
+    # within INNER_LINE_BAND and LEVEL_BAND instead of equalities; every other bound the same
+    lbc, ubc = level.constraint_bounds(np.zeros(3), level_rows="cruise bands")
+    ends = [k for k in range(1, level.K) if level.blocks[k - 1] in COLLAPSING_BLOCKS]
+    assert len(ends) == 2 + level.blocks.count("C")
+    changed = np.zeros(lbg.size, bool)
+    for k in ends:
+        line, lv = slice(k * rows + NXS, k * rows + NXS + 2), slice(k * rows + rows - level.n_level, k * rows + rows - level.n_level + 2)
+        assert np.all(lbg[line] == 0.0) and np.all(lbc[line] == -INNER_LINE_BAND) and np.all(ubc[line] == INNER_LINE_BAND)
+        assert np.all(lbg[lv] == 0.0) and np.all(lbc[lv] == -LEVEL_BAND) and np.all(ubc[lv] == LEVEL_BAND)
+        changed[line] = changed[lv] = True
+    assert np.array_equal(lbc[~changed], lbg[~changed]) and np.array_equal(ubc[~changed], ubg[~changed])
+    with pytest.raises(ValueError):
+        tilting.constraint_bounds(np.zeros(3), level_rows="cruise bands")
 
 
-def test_a_level_plan_whose_first_try_fails_is_solved_with_the_relaxed_band_and_keeps_it(tmp_path, capsys, monkeypatch):
-    """A level NLP whose first try fails (here made to: on a 2 cm line with a 3 mm x 5 cm
-    cylinder every try at LEVEL_BAND runs to the iteration cap, 34 s each) is tried next with
-    the level rows within LEVEL_RELAXED_BAND (RELAXED_LEVEL_TRY, the first try's solver); its
-    tightening rounds keep that band, and the plan says so. Judged on the exported CSV: the
-    independent check passes and the tray stays within LEVEL_TILT_DEG of vertical (the band
-    allows sqrt(2) 1e-4 rad = 0.008 deg at the constraint points)."""
-    from toptray.planners.robot_optimal import RELAXED_LEVEL_TRY
-    from toptray.robot.ocp import LEVEL_BAND, LEVEL_RELAXED_BAND, RobotOCP
+def test_a_level_plan_whose_first_try_fails_tries_the_other_forms_of_its_rows_and_keeps_the_one_that_converged(
+        tmp_path, capsys, monkeypatch):
+    """A level NLP whose tries fail (here made to, and the cruise-band try after them; on a 2 cm
+    line with a 3 mm x 5 cm cylinder they run to the iteration cap) is tried next with the other
+    forms of its rows (LEVEL_TRIES, with the first try's solver): the cruise bands, then the
+    relaxed band; the tightening rounds keep the form that converged, and the plan says so. Judged on the exported CSV: the independent check passes and the tray stays within
+    LEVEL_TILT_DEG of vertical (the relaxed band allows sqrt(2) 1e-4 rad = 0.008 deg at the
+    constraint points)."""
+    from toptray.planners.robot_optimal import LEVEL_TRIES
+    from toptray.robot.ocp import LEVEL_RELAXED_BAND, LEVEL_ROWS, RobotOCP
 
+    assert LEVEL_TRIES == ("cruise bands", "relaxed")
     real_solve, calls = RobotOCP.solve, []
 
-    def first_try_fails(self, *args, **kwargs):
+    def three_tries_fail(self, *args, **kwargs):
         sol = real_solve(self, *args, **kwargs)
-        calls.append(kwargs.get("level_band"))
-        if len(calls) == 1:
-            assert kwargs["level_band"] == LEVEL_BAND
+        calls.append(kwargs["level_rows"])
+        if len(calls) <= 3:
             sol = {**sol, "success": False, "status": "Maximum_Iterations_Exceeded"}
         return sol
 
-    monkeypatch.setattr(RobotOCP, "solve", first_try_fails)
+    monkeypatch.setattr(RobotOCP, "solve", three_tries_fail)
     out_csv = tmp_path / "relaxed.csv"
     code, out, err = run(["plan", "--robot", "panda", "--no-tilt", "--json", "--out", str(out_csv)], capsys)
     assert code == 0, err
     obj = json.loads(out)
     rounds = obj["info"]["rounds"]
-    assert rounds[0]["attempt"] == "kkt-error" and not rounds[0]["success"] and rounds[0]["level_band"] == LEVEL_BAND
-    assert rounds[1]["attempt"] == RELAXED_LEVEL_TRY and rounds[1]["success"]
-    assert len(rounds) >= 3 and all(r["level_band"] == LEVEL_RELAXED_BAND for r in rounds[1:])  # (a tightening round)
-    assert obj["status"] == "optimal" and obj["check_passed"] and obj["info"]["level_band"] == LEVEL_RELAXED_BAND
+    assert calls[:4] == [LEVEL_ROWS[0], LEVEL_ROWS[0], "cruise bands", "relaxed"]
+    assert [r["attempt"] for r in rounds[:4]] == ["kkt-error", "filter", "cruise bands", "relaxed"]
+    assert [r["level_rows"] for r in rounds[:4]] == calls[:4]
+    assert rounds[3]["success"] and len(rounds) >= 5  # (a tightening round)
+    assert all(r["level_rows"] == "relaxed" for r in rounds[3:]) and set(calls[3:]) == {"relaxed"}
+    assert obj["status"] == "optimal" and obj["check_passed"]
+    assert obj["info"]["level_rows"] == "relaxed" and obj["info"]["level_band"] == LEVEL_RELAXED_BAND
     cols = read_csv(out_csv)
     qx, qy = np.asarray(cols["qx"]), np.asarray(cols["qy"])
     normal_z = 1 - 2 * (qx**2 + qy**2)
     assert np.degrees(np.arccos(np.clip(normal_z, -1.0, 1.0))).max() <= LEVEL_TILT_DEG
     code, out, err = run(["check", str(out_csv), "--robot", "panda", "--json"], capsys)
     assert code == 0 and json.loads(out)["passed"], err
+
+
+def test_a_short_level_line_whose_cruise_collapses_converges_with_the_cruise_bands(monkeypatch):
+    """The level NLP on a 2 cm line with a 3 mm x 5 cm cylinder (found by the release property
+    profile): its optimum has no cruise, the node equalities at the ends of the collapsed
+    intervals nearly repeat each other, and the tries of the first pass (kkt-error, filter) run
+    to the 600-iteration cap (measured: 22-34 s each; before the cruise bands every try did, and
+    the plan failed after 163 s). Here those tries are cut short (stopped by their time limit at
+    once, so the test is quick); the cruise-band try after them must give a verified optimal
+    plan, never faster than the S-curve beyond LEVEL_FASTER_TOL (67 + 20 iterations measured)."""
+    from toptray.robot.ocp import LEVEL_ROWS, RobotOCP
+
+    real_solve = RobotOCP.solve
+
+    def first_try_cut_short(self, *args, **kwargs):
+        if kwargs["level_rows"] == LEVEL_ROWS[0] and args[5] is None:
+            kwargs["time_left"] = 0.0  # (IPOPT stops at its first deadline check: not converged)
+        return real_solve(self, *args, **kwargs)
+
+    monkeypatch.setattr(RobotOCP, "solve", first_try_cut_short)
+    task = Task(np.array([0.02, 0.0, 0.0]), Cylinder(0.003, 0.05, 0.0038170350741115974, 1.0))
+    res = plan(task, "optimal", robot="panda", tilt=False)
+    rounds = res.info["rounds"]
+    assert [r["attempt"] for r in rounds[:3]] == ["kkt-error", "filter", "cruise bands"]
+    assert not rounds[1]["success"] and rounds[2]["success"]
+    assert res.status.value == "optimal" and res.check.passed and res.info["level_rows"] == "cruise bands"
+    assert res.duration >= plan(task, "scurve").duration * (1 - LEVEL_FASTER_TOL)
 
 
 def test_the_plot_of_a_robot_plan_measures_progress_from_the_robot_s_start(tmp_path, capsys, monkeypatch):

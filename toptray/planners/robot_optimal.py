@@ -56,7 +56,7 @@ from ..compiled import CompileError
 from ..errors import Infeasible, InvalidInput, SolverFailed
 from ..model import Task
 from ..robot.ik import joint_limit_margin, solve_ik, solve_ik_pose, tray_pose
-from ..robot.ocp import LEVEL_BAND, LEVEL_RELAXED_BAND, NJ, ROBOT_ATTEMPTS, get_robot_ocp
+from ..robot.ocp import LEVEL_BAND, LEVEL_RELAXED_BAND, LEVEL_ROWS, NJ, ROBOT_ATTEMPTS, get_robot_ocp
 from ..robot.panda import DEFAULT_TRAY_OFFSET, load_panda, ready_configuration
 from ..robot.trajectory import JointTrajectory
 from .optimal import (DEFAULT_INTERIOR, MAX_ROUNDS, TIGHTEN_OVERSHOOT, TIGHTEN_TARGET, TIME_LIMIT, Budget, plan_optimal,
@@ -463,11 +463,13 @@ def stretch_for(ex: dict) -> float | None:
 #: the monotone barrier update converged from a start only where the filter try from it did as
 #: well, and stopped at the 600-iteration cap (25-37 s) from 12 of 20 starts
 LAST_RESORT = ("monotone",)
-#: the try of a level NLP's first solve right after its first try failed: that try's solver with
-#: the level rows within :data:`toptray.robot.ocp.LEVEL_RELAXED_BAND` instead of
-#: :data:`~toptray.robot.ocp.LEVEL_BAND`; where it converges, the tightening rounds keep that
-#: band (``info["level_band"]``), else the further tries go back to LEVEL_BAND
-RELAXED_LEVEL_TRY = "relaxed level"
+#: the tries of a level NLP's first solve from a start after those of its pass (:func:`plan_robot`)
+#: failed, in this order: the pass's first solver with the other forms of the level rows
+#: (:data:`toptray.robot.ocp.LEVEL_ROWS`); where one converges, the tightening rounds keep its
+#: form (``info["level_rows"]``). After the pass's tries, not before them: on the steep lift
+#: (0.1, 0, 0.3) m the filter try converged (34 s in all), where the cruise bands and the relaxed
+#: band right after the first try took 69 s
+LEVEL_TRIES = LEVEL_ROWS[1:]
 
 
 def _start_guess(ocp, rob, task, q0, N, n_cruise, interior, solver, start, budget: Budget,
@@ -502,7 +504,7 @@ def _solve_rounds(ocp, rob, task, q0, w0, h_ref, ramp_max, max_rounds, first_tri
     pos_margin = np.zeros(NJ)
     rounds, lam, traj, sol, first_converged = [], None, None, None, False
     time_scale = 1.0
-    level_band = LEVEL_BAND  # (a level NLP's; LEVEL_RELAXED_BAND once RELAXED_LEVEL_TRY converged)
+    level_rows = LEVEL_ROWS[0]  # (a level NLP's form of its rows; that of a try of LEVEL_TRIES once it converged)
     budget = budget or Budget(math.inf, math.inf)
     repeats = collections.Counter()  # rounds that have tightened each bound so far
 
@@ -518,7 +520,7 @@ def _solve_rounds(ocp, rob, task, q0, w0, h_ref, ramp_max, max_rounds, first_tri
                "margin": margin, "torque_scale": torque_scale, "rate_scale": rate_scale,
                "velocity_scale": velocity_scale, "limits": asdict(limits), "attempt": attempt}
         if ocp.level:
-            rec["level_band"] = band
+            rec["level_rows"] = rows_form
         return rec
 
     for rnd in range(max_rounds + 1):
@@ -526,18 +528,19 @@ def _solve_rounds(ocp, rob, task, q0, w0, h_ref, ramp_max, max_rounds, first_tri
         lbx, ubx = ocp.bounds(q0, ramp_max, velocity_scale, pos_margin, MIN_INTERVAL * h_ref)
         tries = list(first_tries) if rnd == 0 else list(ROBOT_ATTEMPTS)
         if rnd == 0 and ocp.level and tries:
-            tries.insert(1, RELAXED_LEVEL_TRY)
+            tries += LEVEL_TRIES
         if lam is not None:
             # a tightening round: the primal-dual warm start first; it can fail where the primal
             # tries (from the same point) do not
             tries = ["warm start"] + tries
         for i, attempt in enumerate(tries):
-            solver = "kkt-error" if attempt == "warm start" else tries[0] if attempt == RELAXED_LEVEL_TRY else attempt
-            band = LEVEL_RELAXED_BAND if attempt == RELAXED_LEVEL_TRY else level_band
+            level_try = rnd == 0 and ocp.level and attempt in LEVEL_TRIES
+            solver = "kkt-error" if attempt == "warm start" else tries[0] if level_try else attempt
+            rows_form = attempt if level_try else level_rows
             sol = ocp.solve(params, lbx, ubx, end, w0, lam if attempt == "warm start" else None, velocity_scale,
-                            attempt=solver, position_margin=pos_margin, time_left=budget.time_left, level_band=band)
-            if sol["success"] and attempt == RELAXED_LEVEL_TRY:
-                level_band = band
+                            attempt=solver, position_margin=pos_margin, time_left=budget.time_left, level_rows=rows_form)
+            if sol["success"] and level_try:
+                level_rows = rows_form
             if sol["success"] or i + 1 == len(tries) or budget.out_of_time:
                 break
             # IPOPT's barrier update can stall on this non-convex problem: the next try (ROBOT_ATTEMPTS)
@@ -585,7 +588,7 @@ def _solve_rounds(ocp, rob, task, q0, w0, h_ref, ramp_max, max_rounds, first_tri
     return {"traj": traj, "sol": sol, "rounds": rounds, "first_converged": first_converged, "time_scale": time_scale,
             "margin": margin,
             "torque_scale": torque_scale, "rate_scale": rate_scale, "velocity_scale": velocity_scale,
-            "position_margin": pos_margin, "level_band": level_band if ocp.level else None}
+            "position_margin": pos_margin, "level_rows": level_rows if ocp.level else None}
 
 
 def plan_robot(task: Task, *, robot="panda", start_q=None, tray_offset: float = DEFAULT_TRAY_OFFSET, N: int = DEFAULT_ROBOT_N,
@@ -685,9 +688,10 @@ def plan_robot(task: Task, *, robot="panda", start_q=None, tray_offset: float = 
     info = {
         "robot": "panda",
         "tilt": tilt,
-        # the band [rad] of the level rows of the returned plan's NLP (None: tilting), see
-        # RELAXED_LEVEL_TRY
-        "level_band": out["level_band"],
+        # the form of the level rows of the returned plan's NLP (None: tilting, see LEVEL_TRIES)
+        # and their widest band [rad]
+        "level_rows": out["level_rows"],
+        "level_band": None if tilt else LEVEL_RELAXED_BAND if out["level_rows"] == "relaxed" else LEVEL_BAND,
         "kinematics_backend": ocp.backend,
         "derivatives": ocp.derivatives,
         "solver": solver,

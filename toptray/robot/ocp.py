@@ -144,15 +144,31 @@ INNER_LINE_BAND = 1e-5
 #: same reason: near rest the rows of neighbouring points are nearly dependent): 1e-5, a tilt of
 #: 0.0006 deg, which moves the paper cylinder's centre of pressure by 0.01 % of its radius
 LEVEL_BAND = 1e-5
-#: the band [rad] of the level rows in the one try of a level NLP that relaxes them
-#: (:data:`toptray.planners.robot_optimal.RELAXED_LEVEL_TRY`, after a first try that failed),
-#: at every point where LEVEL_BAND or an equality holds otherwise; a tilt of at most
-#: sqrt(2) 1e-4 rad = 0.008 deg. Found by the release property profile: on a 2 cm line with a
-#: 3 mm x 5 cm cylinder every try at LEVEL_BAND ran to the 600-iteration cap (its dual
-#: infeasibility rose to 1e8 with the Hessian regularization at 1e12: nearly dependent level
-#: rows on so short a motion), the plan failed after 163 s; with 1e-4 it converged in 86 + 11
-#: iterations (4 s), and so did 0.03 m and 0.05 m lines. Not the default: on the 0.5 m x line
-#: 1e-4 everywhere took 1245 iterations against 239
+#: the forms of a level NLP's rows (:meth:`RobotOCP.constraint_bounds`; the tries of
+#: :data:`toptray.planners.robot_optimal.LEVEL_TRIES` after the tries of a start that failed):
+#:
+#: - "node equalities" (the default): the line and level rows as above;
+#: - "cruise bands": the line rows and the level rows of the nodes that end an interval of
+#:   :data:`COLLAPSING_BLOCKS` within INNER_LINE_BAND and LEVEL_BAND instead of equalities. On a
+#:   short line the optimum has no cruise: those intervals shrink to their lower bound (8.9e-5 s
+#:   on a 2 cm line against 0.022 s for the others), so the rows of their end nodes nearly repeat
+#:   those of their start nodes and the active Jacobian is nearly rank deficient (the line and
+#:   level rows of these nodes had multipliers of 2e8, alternating in sign, after 150
+#:   iterations; the Hessian regularization rose to 1e12). Measured on 5 lines of 2-4.5 cm with
+#:   3-10 mm x 5-10 cm cylinders whose first try ran to the 600-iteration cap (34 s) and whose
+#:   plans took 28-163 s (one failed): as the first try 67-175 iterations, 1.8-3.9 s a plan. Not
+#:   the default: on 6 longer lines it changed the iterations either way (the paper's
+#:   experiment 213 -> 146, the 0.3 m line along y 103 -> 2127 and FEASIBLE);
+#: - "relaxed": every level row but the fixed first node's within LEVEL_RELAXED_BAND.
+LEVEL_ROWS = ("node equalities", "cruise bands", "relaxed")
+#: the blocks of :func:`robot_blocks` whose intervals shrink to nothing on a short line (see
+#: "cruise bands" of LEVEL_ROWS): the jerk ramp that ends the acceleration, the cruise and the one
+#: that begins the deceleration
+COLLAPSING_BLOCKS = ("A1", "C", "D0")
+#: the band [rad] of the level rows in their "relaxed" form (:data:`LEVEL_ROWS`), a tilt of at
+#: most sqrt(2) 1e-4 rad = 0.008 deg. On the 2 cm line of "cruise bands" (3 mm x 5 cm) it
+#: converged where the other forms failed before that form was found: 86 + 11 iterations
+#: (4 s). Not the default: on the 0.5 m x line it took 1245 iterations against 239
 LEVEL_RELAXED_BAND = 1e-4
 #: the rows a level-tray NLP appends to a stage's path rows: (n_x, n_y) at the node, then at each
 #: interior point
@@ -467,10 +483,11 @@ class RobotOCP:
         return lbx, ubx
 
     def constraint_bounds(self, end_position, velocity_scale: float = 1.0, position_margin=0.0,
-                          level_band: float = LEVEL_BAND):
-        """(lbg, ubg) of the rows; ``level_band`` [rad]: the level NLP's band of the level rows at
-        the interior points and the nodes 1 and K - 1 (:data:`LEVEL_BAND`), and at the other nodes
-        too where it is wider (:data:`LEVEL_RELAXED_BAND`) in place of their equalities."""
+                          level_rows: str = LEVEL_ROWS[0]):
+        """(lbg, ubg) of the rows; ``level_rows``: the form of a level NLP's line and level rows
+        (:data:`LEVEL_ROWS`)."""
+        if level_rows not in LEVEL_ROWS or (level_rows != LEVEL_ROWS[0] and not self.level):
+            raise ValueError(f"level rows {level_rows!r} for a {'level' if self.level else 'tilting'} NLP")
         lim = self.robot.limits
         inf = np.inf
         d = INNER_LINE_BAND
@@ -479,10 +496,10 @@ class RobotOCP:
         hi_in = np.concatenate([[d, d], np.full(8, inf), lim.position_max - pm, vs * np.ones(NJ)])
         lo_pt = np.concatenate([[0.0, 0.0], lo_in[2:NCOMMON], -np.ones(NJ), [0.0, 0.0], -np.ones(NJ)])
         hi_pt = np.concatenate([[0.0, 0.0], hi_in[2:NCOMMON], np.ones(NJ), [inf, inf], np.ones(NJ)])
-        # level rows (level NLP): equalities at the node, LEVEL_BAND at the interior points (a
-        # relaxed band: that band at the nodes too)
-        b = level_band
-        node_b = b if b > LEVEL_BAND else 0.0
+        # level rows (level NLP): equalities at the node, LEVEL_BAND at the interior points (the
+        # relaxed form: its band at the nodes too)
+        b = LEVEL_RELAXED_BAND if level_rows == "relaxed" else LEVEL_BAND
+        node_b = b if level_rows == "relaxed" else 0.0
         lo_lv = np.concatenate([[-node_b, -node_b], np.full(self.n_level - 2, -b)]) if self.level else np.zeros(0)
         hi_lv = np.concatenate([[node_b, node_b], np.full(self.n_level - 2, b)]) if self.level else np.zeros(0)
         stage_lo = np.concatenate([np.zeros(NXS), lo_pt, np.tile(lo_in, self.interior), lo_lv])
@@ -501,6 +518,12 @@ class RobotOCP:
             lbg[first:first + 2], ubg[first:first + 2] = -inf, inf
             for k in free_line_nodes(self.K):
                 lbg[k * rows + first:k * rows + first + 2], ubg[k * rows + first:k * rows + first + 2] = -b, b
+        if level_rows == "cruise bands":  # the end nodes of the intervals that collapse on a short line
+            for k in range(1, self.K):
+                if self.blocks[k - 1] in COLLAPSING_BLOCKS:
+                    line, level = slice(k * rows + NXS, k * rows + NXS + 2), slice(k * rows + first, k * rows + first + 2)
+                    lbg[line], ubg[line] = np.minimum(lbg[line], -d), np.maximum(ubg[line], d)
+                    lbg[level], ubg[level] = np.minimum(lbg[level], -b), np.maximum(ubg[level], b)
         return lbg, ubg
 
     def attempt_solver(self, attempt: str):
@@ -529,16 +552,16 @@ class RobotOCP:
 
     def solve(self, params, lbx, ubx, end_position, w0, lam=None, velocity_scale: float = 1.0,
               attempt: str = "kkt-error", position_margin=0.0, time_left: float = np.inf,
-              level_band: float = LEVEL_BAND):
+              level_rows: str = LEVEL_ROWS[0]):
         """Solve from the physical guess w0, with the primal-dual warm start of
         :attr:`warm_solver` if multipliers ``lam`` are given, else with the solver of
         ``attempt`` (:meth:`attempt_solver`); ``time_left`` [s]: IPOPT stops between two
         iterations once it has passed (status :data:`~toptray.deadline.TIME_UP_STATUS`, the last
-        iterate kept); ``level_band``: see :meth:`constraint_bounds`. Returns a dict with X, U,
+        iterate kept); ``level_rows``: see :meth:`constraint_bounds`. Returns a dict with X, U,
         status and statistics."""
         h_ref = params[-1]
         sc = self.scale_vector(h_ref)
-        lbg, ubg = self.constraint_bounds(end_position, velocity_scale, position_margin, level_band)
+        lbg, ubg = self.constraint_bounds(end_position, velocity_scale, position_margin, level_rows)
         warm = lam is not None
         solver = self.warm_solver if warm else self.attempt_solver(attempt)
         with self._deadline.within(time_left):
