@@ -980,6 +980,8 @@ def test_a_short_level_line_whose_cruise_collapses_converges_with_the_cruise_ban
     assert not rounds[1]["success"] and rounds[2]["success"]
     assert res.status.value == "optimal" and res.check.passed and res.info["level_rows"] == "cruise bands"
     assert res.duration >= plan(task, "scurve").duration * (1 - LEVEL_FASTER_TOL)
+    # the CLI's summary names the form (the default one it leaves unsaid)
+    assert "in the form 'cruise bands'" in cli._summary(task.replace(start=np.array(res.info["start"])), res, [], 1)
 
 
 def test_the_plot_of_a_robot_plan_measures_progress_from_the_robot_s_start(tmp_path, capsys, monkeypatch):
