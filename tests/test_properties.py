@@ -203,8 +203,8 @@ def test_level_robot_plans_verified_or_explained_and_never_faster_than_the_s_cur
     place of the equalities, nor with 1e-4 at the interior points); the plan then ended feasible
     or failed, as the contract allows, after 80-160 s. The cause: its optimum has no cruise, and
     the node equalities at the ends of the collapsed intervals nearly repeat each other. Now its
-    third try bands those rows (toptray.planners.robot_optimal.LEVEL_TRIES, "cruise bands") and
-    converges: optimal after 56 s, 0.56 % slower than the S-curve. And a 0.53 m line reported infeasible although
+    third try bands the line and level rows of every node (toptray.planners.robot_optimal.LEVEL_TRIES,
+    "node bands") and converges. And a 0.53 m line reported infeasible although
     it is reachable (the warm start's IK, now also seeded from the reachability path:
     test_robot_plan's test of it). Release profile, 20 tasks, before the relaxed band: 17
     optimal, 2 feasible (that 2 cm line), 1 infeasible (that line, before the fix), none faster

@@ -867,9 +867,8 @@ def test_the_level_tray_nlp_holds_the_normal_vertical_at_every_point():
     the nodes, free at the fixed first node, LEVEL_BAND at the nodes 1 and K - 1 (next to the
     rest states, like the line) and at the interior points; a tilting NLP has none. Their other
     forms (LEVEL_ROWS): the relaxed band at every node but the first and at the interior points;
-    the cruise bands at the ends of the intervals that collapse on short lines.""" 
-    from toptray.robot.ocp import (COLLAPSING_BLOCKS, INNER_LINE_BAND, LEVEL_BAND, LEVEL_RELAXED_BAND, NXS,
-                                   free_line_nodes, get_robot_ocp)
+    the line and level rows of every node as bands.""" 
+    from toptray.robot.ocp import INNER_LINE_BAND, LEVEL_BAND, LEVEL_RELAXED_BAND, NXS, free_line_nodes, get_robot_ocp
 
     tilting, level = (get_robot_ocp(0.05, 6, 2, 4, "ipopt", "stagewise", lv) for lv in (False, True))
     assert level.n_path == tilting.n_path + 2 * (1 + level.interior) and tilting.n_level == 0
@@ -897,34 +896,33 @@ def test_the_level_tray_nlp_holds_the_normal_vertical_at_every_point():
         expect = np.inf if k == 0 else LEVEL_RELAXED_BAND
         assert np.all(lbr[node] == -expect) and np.all(ubr[node] == expect), k
         assert np.all(lbr[inner] == -LEVEL_RELAXED_BAND) and np.all(ubr[inner] == LEVEL_RELAXED_BAND), k
-    # the cruise bands: the line and level rows of the nodes that end an A1, C or D0 interval
-    # within INNER_LINE_BAND and LEVEL_BAND instead of equalities; every other bound the same
-    lbc, ubc = level.constraint_bounds(np.zeros(3), level_rows="cruise bands")
-    ends = [k for k in range(1, level.K) if level.blocks[k - 1] in COLLAPSING_BLOCKS]
-    assert len(ends) == 2 + level.blocks.count("C")
+    # the node bands: every node's line and level rows within INNER_LINE_BAND and LEVEL_BAND
+    # instead of equalities (the first node's stay free); every other bound the same
+    lbc, ubc = level.constraint_bounds(np.zeros(3), level_rows="node bands")
     changed = np.zeros(lbg.size, bool)
-    for k in ends:
+    for k in range(1, level.K):
         line, lv = slice(k * rows + NXS, k * rows + NXS + 2), slice(k * rows + rows - level.n_level, k * rows + rows - level.n_level + 2)
-        assert np.all(lbg[line] == 0.0) and np.all(lbc[line] == -INNER_LINE_BAND) and np.all(ubc[line] == INNER_LINE_BAND)
-        assert np.all(lbg[lv] == 0.0) and np.all(lbc[lv] == -LEVEL_BAND) and np.all(ubc[lv] == LEVEL_BAND)
+        free = k in free_line_nodes(level.K)
+        assert np.all(lbc[line] == (-np.inf if free else -INNER_LINE_BAND)) and np.all(ubc[line] == -lbc[line])
+        assert np.all(lbc[lv] == -LEVEL_BAND) and np.all(ubc[lv] == LEVEL_BAND)
         changed[line] = changed[lv] = True
     assert np.array_equal(lbc[~changed], lbg[~changed]) and np.array_equal(ubc[~changed], ubg[~changed])
     with pytest.raises(ValueError):
-        tilting.constraint_bounds(np.zeros(3), level_rows="cruise bands")
+        tilting.constraint_bounds(np.zeros(3), level_rows="node bands")
 
 
 def test_a_level_plan_whose_first_try_fails_tries_the_other_forms_of_its_rows_and_keeps_the_one_that_converged(
         tmp_path, capsys, monkeypatch):
-    """A level NLP whose tries fail (here made to, and the cruise-band try after them; on a 2 cm
+    """A level NLP whose tries fail (here made to, and the node-band try after them; on a 2 cm
     line with a 3 mm x 5 cm cylinder they run to the iteration cap) is tried next with the other
-    forms of its rows (LEVEL_TRIES, with the first try's solver): the cruise bands, then the
+    forms of its rows (LEVEL_TRIES, with the first try's solver): the node bands, then the
     relaxed band; the tightening rounds keep the form that converged, and the plan says so. Judged on the exported CSV: the independent check passes and the tray stays within
     LEVEL_TILT_DEG of vertical (the relaxed band allows sqrt(2) 1e-4 rad = 0.008 deg at the
     constraint points)."""
     from toptray.planners.robot_optimal import LEVEL_TRIES
     from toptray.robot.ocp import LEVEL_RELAXED_BAND, LEVEL_ROWS, RobotOCP
 
-    assert LEVEL_TRIES == ("cruise bands", "relaxed")
+    assert LEVEL_TRIES == ("node bands", "relaxed")
     real_solve, calls = RobotOCP.solve, []
 
     def three_tries_fail(self, *args, **kwargs):
@@ -940,8 +938,8 @@ def test_a_level_plan_whose_first_try_fails_tries_the_other_forms_of_its_rows_an
     assert code == 0, err
     obj = json.loads(out)
     rounds = obj["info"]["rounds"]
-    assert calls[:4] == [LEVEL_ROWS[0], LEVEL_ROWS[0], "cruise bands", "relaxed"]
-    assert [r["attempt"] for r in rounds[:4]] == ["kkt-error", "filter", "cruise bands", "relaxed"]
+    assert calls[:4] == [LEVEL_ROWS[0], LEVEL_ROWS[0], "node bands", "relaxed"]
+    assert [r["attempt"] for r in rounds[:4]] == ["kkt-error", "filter", "node bands", "relaxed"]
     assert [r["level_rows"] for r in rounds[:4]] == calls[:4]
     assert rounds[3]["success"] and len(rounds) >= 5  # (a tightening round)
     assert all(r["level_rows"] == "relaxed" for r in rounds[3:]) and set(calls[3:]) == {"relaxed"}
@@ -955,14 +953,14 @@ def test_a_level_plan_whose_first_try_fails_tries_the_other_forms_of_its_rows_an
     assert code == 0 and json.loads(out)["passed"], err
 
 
-def test_a_short_level_line_whose_cruise_collapses_converges_with_the_cruise_bands(monkeypatch):
+def test_a_short_level_line_whose_intervals_collapse_converges_with_the_node_bands(monkeypatch):
     """The level NLP on a 2 cm line with a 3 mm x 5 cm cylinder (found by the release property
     profile): its optimum has no cruise, the node equalities at the ends of the collapsed
     intervals nearly repeat each other, and the tries of the first pass (kkt-error, filter) run
-    to the 600-iteration cap (measured: 22-34 s each; before the cruise bands every try did, and
+    to the 600-iteration cap (measured: 22-34 s each; before the node bands every try did, and
     the plan failed after 163 s). Here those tries are cut short (stopped by their time limit at
-    once, so the test is quick); the cruise-band try after them must give a verified optimal
-    plan, never faster than the S-curve beyond LEVEL_FASTER_TOL (67 + 20 iterations measured)."""
+    once, so the test is quick); the node-band try after them must give a verified optimal plan,
+    never faster than the S-curve beyond LEVEL_FASTER_TOL (98 + 15 iterations measured)."""
     from toptray.robot.ocp import LEVEL_ROWS, RobotOCP
 
     real_solve = RobotOCP.solve
@@ -976,12 +974,12 @@ def test_a_short_level_line_whose_cruise_collapses_converges_with_the_cruise_ban
     task = Task(np.array([0.02, 0.0, 0.0]), Cylinder(0.003, 0.05, 0.0038170350741115974, 1.0))
     res = plan(task, "optimal", robot="panda", tilt=False)
     rounds = res.info["rounds"]
-    assert [r["attempt"] for r in rounds[:3]] == ["kkt-error", "filter", "cruise bands"]
+    assert [r["attempt"] for r in rounds[:3]] == ["kkt-error", "filter", "node bands"]
     assert not rounds[1]["success"] and rounds[2]["success"]
-    assert res.status.value == "optimal" and res.check.passed and res.info["level_rows"] == "cruise bands"
+    assert res.status.value == "optimal" and res.check.passed and res.info["level_rows"] == "node bands"
     assert res.duration >= plan(task, "scurve").duration * (1 - LEVEL_FASTER_TOL)
     # the CLI's summary names the form (the default one it leaves unsaid)
-    assert "in the form 'cruise bands'" in cli._summary(task.replace(start=np.array(res.info["start"])), res, [], 1)
+    assert "in the form 'node bands'" in cli._summary(task.replace(start=np.array(res.info["start"])), res, [], 1)
 
 
 def test_the_plot_of_a_robot_plan_measures_progress_from_the_robot_s_start(tmp_path, capsys, monkeypatch):

@@ -466,9 +466,9 @@ LAST_RESORT = ("monotone",)
 #: the tries of a level NLP's first solve from a start after those of its pass (:func:`plan_robot`)
 #: failed, in this order: the pass's first solver with the other forms of the level rows
 #: (:data:`toptray.robot.ocp.LEVEL_ROWS`); where one converges, the tightening rounds keep its
-#: form (``info["level_rows"]``). After the pass's tries, not before them: on the steep lift
-#: (0.1, 0, 0.3) m the filter try converged (34 s in all), where the cruise bands and the relaxed
-#: band right after the first try took 69 s
+#: form (``info["level_rows"]``). After the pass's tries, not before them, so that a plan those
+#: converge for stays as it was: on the steep lift (0.1, 0, 0.3) m the filter try converges (34 s
+#: in all); another form right after the first try took 69 s there
 LEVEL_TRIES = LEVEL_ROWS[1:]
 
 

@@ -148,27 +148,27 @@ LEVEL_BAND = 1e-5
 #: :data:`toptray.planners.robot_optimal.LEVEL_TRIES` after the tries of a start that failed):
 #:
 #: - "node equalities" (the default): the line and level rows as above;
-#: - "cruise bands": the line rows and the level rows of the nodes that end an interval of
-#:   :data:`COLLAPSING_BLOCKS` within INNER_LINE_BAND and LEVEL_BAND instead of equalities. On a
-#:   short line the optimum has no cruise: those intervals shrink to their lower bound (8.9e-5 s
-#:   on a 2 cm line against 0.022 s for the others), so the rows of their end nodes nearly repeat
-#:   those of their start nodes and the active Jacobian is nearly rank deficient (the line and
-#:   level rows of these nodes had multipliers of 2e8, alternating in sign, after 150
-#:   iterations; the Hessian regularization rose to 1e12). Measured on 5 lines of 2-4.5 cm with
-#:   3-10 mm x 5-10 cm cylinders whose first try ran to the 600-iteration cap (34 s) and whose
-#:   plans took 28-163 s (one failed): as the first try 67-175 iterations, 1.8-3.9 s a plan. Not
-#:   the default: on 6 longer lines it changed the iterations either way (the paper's
-#:   experiment 213 -> 146, the 0.3 m line along y 103 -> 2127 and FEASIBLE);
+#: - "node bands": the line and level rows of every node within INNER_LINE_BAND and LEVEL_BAND,
+#:   as at the interior points, instead of equalities (the end rows stay equalities). An
+#:   interval that shrinks to its lower bound makes the rows of its end node nearly repeat those
+#:   of its start node, and the active Jacobian nearly rank deficient. Found on a 2 cm line with
+#:   a 3 mm x 5 cm cylinder, where every try ran to the 600-iteration cap and the plan failed
+#:   after 163 s: its optimum has no cruise, the cruise intervals and the ramps beside them
+#:   shrank to 8.9e-5 s (against 0.022 s for the others), and after 150 iterations the line and
+#:   level rows of their end nodes had multipliers of 2e8, alternating in sign, with IPOPT's
+#:   Hessian regularization at 1e12. Banding only those nodes was not enough: on a 2 cm line
+#:   with a 13 mm x 0.24 m cylinder it converged, with the acceleration intervals shrunk
+#:   instead, and its tightening round failed on their nodes (multipliers 1e7). Measured as the
+#:   first try: 8 of 8 lines converged on it (that one 2.1 s, optimal; before failed after
+#:   107 s; three more short lines 1.9-4.6 s against 28-163 s); not the default because on the
+#:   robot map's 16 reachable level plans it took 130 s against 100 s (the 0.2 m x line 539
+#:   iterations against 106);
 #: - "relaxed": every level row but the fixed first node's within LEVEL_RELAXED_BAND.
-LEVEL_ROWS = ("node equalities", "cruise bands", "relaxed")
-#: the blocks of :func:`robot_blocks` whose intervals shrink to nothing on a short line (see
-#: "cruise bands" of LEVEL_ROWS): the jerk ramp that ends the acceleration, the cruise and the one
-#: that begins the deceleration
-COLLAPSING_BLOCKS = ("A1", "C", "D0")
+LEVEL_ROWS = ("node equalities", "node bands", "relaxed")
 #: the band [rad] of the level rows in their "relaxed" form (:data:`LEVEL_ROWS`), a tilt of at
-#: most sqrt(2) 1e-4 rad = 0.008 deg. On the 2 cm line of "cruise bands" (3 mm x 5 cm) it
-#: converged where the other forms failed before that form was found: 86 + 11 iterations
-#: (4 s). Not the default: on the 0.5 m x line it took 1245 iterations against 239
+#: most sqrt(2) 1e-4 rad = 0.008 deg. On the 2 cm line of "node bands" (3 mm x 5 cm) it
+#: converged before that form was found: 86 + 11 iterations (4 s). Not the default: on the 0.5 m
+#: x line it took 1245 iterations against 239
 LEVEL_RELAXED_BAND = 1e-4
 #: the rows a level-tray NLP appends to a stage's path rows: (n_x, n_y) at the node, then at each
 #: interior point
@@ -518,12 +518,11 @@ class RobotOCP:
             lbg[first:first + 2], ubg[first:first + 2] = -inf, inf
             for k in free_line_nodes(self.K):
                 lbg[k * rows + first:k * rows + first + 2], ubg[k * rows + first:k * rows + first + 2] = -b, b
-        if level_rows == "cruise bands":  # the end nodes of the intervals that collapse on a short line
+        if level_rows == "node bands":  # every node's line and level rows as bands (the first node's stay free)
             for k in range(1, self.K):
-                if self.blocks[k - 1] in COLLAPSING_BLOCKS:
-                    line, level = slice(k * rows + NXS, k * rows + NXS + 2), slice(k * rows + first, k * rows + first + 2)
-                    lbg[line], ubg[line] = np.minimum(lbg[line], -d), np.maximum(ubg[line], d)
-                    lbg[level], ubg[level] = np.minimum(lbg[level], -b), np.maximum(ubg[level], b)
+                line, level = slice(k * rows + NXS, k * rows + NXS + 2), slice(k * rows + first, k * rows + first + 2)
+                lbg[line], ubg[line] = np.minimum(lbg[line], -d), np.maximum(ubg[line], d)
+                lbg[level], ubg[level] = np.minimum(lbg[level], -b), np.maximum(ubg[level], b)
         return lbg, ubg
 
     def attempt_solver(self, attempt: str):
