@@ -28,7 +28,7 @@ from concurrent.futures import ProcessPoolExecutor, as_completed
 
 import numpy as np
 
-from .bench.table import ResultTable, fmt, progress
+from .bench.table import ResultTable, csv_header, fmt, progress
 from .errors import InvalidInput
 
 TASK_KEYS = ("dx", "dy", "dz", "radius", "height", "mass", "friction", "margin")
@@ -101,11 +101,8 @@ def is_variant(variant: dict | None) -> bool:
 
 def has_variant_columns(path: str) -> bool:
     """Whether the CSV at ``path`` exists with the VARIANT_COLUMNS at its end (a variant sweep's)."""
-    if not os.path.isfile(path) or os.path.getsize(path) == 0:
-        return False
-    with open(path, newline="") as f:
-        header = next(csv.reader(f), [])
-    return header[-len(VARIANT_COLUMNS):] == VARIANT_COLUMNS
+    header = csv_header(path)
+    return header is not None and header[-len(VARIANT_COLUMNS):] == VARIANT_COLUMNS
 
 
 def _variant_cells(variant: dict, method: str) -> dict:

@@ -43,6 +43,14 @@ def change_pct(d, base):
     return None if (d is None or base is None) else 100.0 * (d / base - 1.0)
 
 
+def csv_header(path: str) -> list | None:
+    """The header (first row) of the CSV file at ``path``; None if there is no file or it is empty."""
+    if not os.path.isfile(path) or os.path.getsize(path) == 0:
+        return None
+    with open(path, newline="") as f:
+        return next(csv.reader(f), [])
+
+
 def key_of(case: dict, key) -> tuple:
     return tuple(fmt(case[k]) for k in key)
 
@@ -68,11 +76,8 @@ class ResultTable:
         """An existing table must have this table's columns (one written by another version of
         toptray, with other columns, would get rows that do not match its header): else
         :class:`~toptray.errors.InvalidInput` naming both."""
-        if not os.path.isfile(self.path) or os.path.getsize(self.path) == 0:
-            return
-        with open(self.path, newline="") as f:
-            header = next(csv.reader(f), [])
-        if header != list(self.columns):
+        header = csv_header(self.path)
+        if header is not None and header != list(self.columns):
             from ..errors import InvalidInput
 
             raise InvalidInput(f"{self.path} has the columns {','.join(header)}, not this table's {','.join(self.columns)} "

@@ -534,7 +534,7 @@ def _solve_rounds(ocp, rob, task, q0, w0, h_ref, ramp_max, max_rounds, first_tri
             # tries (from the same point) do not
             tries = ["warm start"] + tries
         for i, attempt in enumerate(tries):
-            level_try = rnd == 0 and ocp.level and attempt in LEVEL_TRIES
+            level_try = attempt in LEVEL_TRIES  # (in the tries of a level NLP's first solve only)
             solver = "kkt-error" if attempt == "warm start" else tries[0] if level_try else attempt
             rows_form = attempt if level_try else level_rows
             sol = ocp.solve(params, lbx, ubx, end, w0, lam if attempt == "warm start" else None, velocity_scale,
