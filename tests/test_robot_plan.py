@@ -972,14 +972,20 @@ def test_a_short_level_line_whose_intervals_collapse_converges_with_the_node_ban
 
     monkeypatch.setattr(RobotOCP, "solve", first_try_cut_short)
     task = Task(np.array([0.02, 0.0, 0.0]), Cylinder(0.003, 0.05, 0.0038170350741115974, 1.0))
-    res = plan(task, "optimal", robot="panda", tilt=False)
+    res = plan(task, "optimal", robot="panda", tilt=False, compile=False)
     rounds = res.info["rounds"]
     assert [r["attempt"] for r in rounds[:3]] == ["kkt-error", "filter", "node bands"]
     assert not rounds[1]["success"] and rounds[2]["success"]
     assert res.status.value == "optimal" and res.check.passed and res.info["level_rows"] == "node bands"
     assert res.duration >= plan(task, "scurve").duration * (1 - LEVEL_FASTER_TOL)
-    # the CLI's summary names the form (the default one it leaves unsaid)
-    assert "in the form 'node bands'" in cli._summary(task.replace(start=np.array(res.info["start"])), res, [], 1)
+    # the CLI's summary names the form (the default one it leaves unsaid), and, CasADi having
+    # evaluated the NLP (compile=False), says what --compile would do; not for a compiled plan
+    at_start = task.replace(start=np.array(res.info["start"]))
+    summary = cli._summary(at_start, res, [], 1)
+    assert "in the form 'node bands'" in summary
+    assert res.info["derivatives"] == "stagewise" and f"  hint      {cli.COMPILE_HINT}" in summary.splitlines()
+    res.info["derivatives"] = "compiled"
+    assert "hint" not in cli._summary(at_start, res, [], 1)
 
 
 def test_the_plot_of_a_robot_plan_measures_progress_from_the_robot_s_start(tmp_path, capsys, monkeypatch):

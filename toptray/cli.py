@@ -230,6 +230,13 @@ def _json_safe(x):
     return x
 
 
+#: the summary's line under a robot plan whose NLP CasADi evaluated (no compiled libraries in the
+#: cache): on the paper's experiment the compiled NLP took 1.31 instead of 4.35 s (bench_robot.py,
+#: 2026-12-23), and compiling took about 20 s once
+COMPILE_HINT = ("the robot NLP's derivatives were evaluated by CasADi; --compile (once: it compiles them into the "
+                "cache, 20-70 s) makes its NLP about 3 times faster, and later plans use the cache without it")
+
+
 def _summary(task: Task, result, baselines, n_samples: int) -> str:
     m = result.check.metrics
     d = task.delta
@@ -273,6 +280,8 @@ def _summary(task: Task, result, baselines, n_samples: int) -> str:
                 m["max_joint_velocity_ratio_all"], m["max_joint_acceleration_ratio_all"], m["max_joint_torque_ratio_all"],
                 m["max_joint_torque_rate_ratio_all"], m["min_joint_limit_distance"])
         )
+        if i.get("derivatives") == "stagewise":
+            lines.append(f"  hint      {COMPILE_HINT}")
     lines.append(
         f"  motion    peak speed {m['max_speed']:.3g} m/s, peak acceleration {m['max_acceleration']:.3g} m/s^2, "
         f"max tilt {m['max_tilt_deg']:.2f} deg; along the line {1e3 * m['max_behind_start']:.2f} mm behind the start, "
