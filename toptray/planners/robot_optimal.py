@@ -470,6 +470,15 @@ LAST_RESORT = ("monotone",)
 #: converge for stays as it was: on the steep lift (0.1, 0, 0.3) m the filter try converges (34 s
 #: in all); another form right after the first try took 69 s there
 LEVEL_TRIES = LEVEL_ROWS[1:]
+#: the try of a level NLP's tightening round after its failed primal-dual warm start, where the
+#: rows are still node equalities: the same warm start with the node bands (``LEVEL_ROWS[1]``),
+#: kept by the later rounds once it converges. Right after the warm start, before the primal
+#: tries of ROBOT_ATTEMPTS: no warm start of the robot map's 16 level plans failed (measured
+#: 2026-12-23), so those plans stay as they were; on a 3 cm line, (0.03, 0.01, 0) m with a
+#: 4 mm x 0.1 m cylinder, the first solve converged (78 iterations) and the warm start of its
+#: first tightening round stopped at its 150-iteration cap with multipliers of 1e8, then every
+#: primal try at its 600-iteration cap: a verified but not optimal plan after 37 s
+LEVEL_WARM_TRY = "warm start, node bands"
 
 
 def _start_guess(ocp, rob, task, q0, N, n_cruise, interior, solver, start, budget: Budget,
@@ -532,14 +541,15 @@ def _solve_rounds(ocp, rob, task, q0, w0, h_ref, ramp_max, max_rounds, first_tri
         if lam is not None:
             # a tightening round: the primal-dual warm start first; it can fail where the primal
             # tries (from the same point) do not
-            tries = ["warm start"] + tries
+            tries = ["warm start"] + ([LEVEL_WARM_TRY] if ocp.level and level_rows == LEVEL_ROWS[0] else []) + tries
         for i, attempt in enumerate(tries):
             level_try = attempt in LEVEL_TRIES  # (in the tries of a level NLP's first solve only)
-            solver = "kkt-error" if attempt == "warm start" else tries[0] if level_try else attempt
-            rows_form = attempt if level_try else level_rows
-            sol = ocp.solve(params, lbx, ubx, end, w0, lam if attempt == "warm start" else None, velocity_scale,
+            warm = attempt in ("warm start", LEVEL_WARM_TRY)
+            solver = "kkt-error" if warm else tries[0] if level_try else attempt
+            rows_form = attempt if level_try else LEVEL_ROWS[1] if attempt == LEVEL_WARM_TRY else level_rows
+            sol = ocp.solve(params, lbx, ubx, end, w0, lam if warm else None, velocity_scale,
                             attempt=solver, position_margin=pos_margin, time_left=budget.time_left, level_rows=rows_form)
-            if sol["success"] and level_try:
+            if sol["success"] and (level_try or attempt == LEVEL_WARM_TRY):
                 level_rows = rows_form
             if sol["success"] or i + 1 == len(tries) or budget.out_of_time:
                 break
