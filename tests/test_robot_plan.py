@@ -953,33 +953,35 @@ def test_a_level_plan_whose_first_try_fails_tries_the_other_forms_of_its_rows_an
     assert code == 0 and json.loads(out)["passed"], err
 
 
-def test_a_level_tightening_round_whose_warm_start_fails_is_warm_started_again_with_the_node_bands(monkeypatch):
+def test_a_level_tightening_round_whose_warm_start_fails_tries_the_node_bands_next(monkeypatch):
     """A level plan's tightening round whose primal-dual warm start fails with the node
-    equalities (here made to: stopped by its time limit at once; on a 3 cm line, 4 mm x 0.1 m,
-    it ran to its iteration cap, and the primal tries after it too) is warm-started again with
-    the node bands (LEVEL_WARM_TRY) before any primal try; the later rounds keep that form and
-    the plan is verified optimal, level, and never faster than the S-curve beyond
-    LEVEL_FASTER_TOL. The paper's experiment: its level plan has two tightening rounds."""
+    equalities (here made to, and the next try too: stopped by their time limit at once; on a
+    3 cm line, 4 mm x 0.1 m, the first ran to its iteration cap, and the primal tries after it
+    too) is warm-started again with the node bands (LEVEL_WARM_TRY), then solved with them from
+    the same point without multipliers, before any primal try with the equalities; the later
+    rounds keep that form and the plan is verified optimal, level, and never faster than the
+    S-curve beyond LEVEL_FASTER_TOL. The paper's experiment: its level plan has two tightening
+    rounds."""
     from toptray.planners.robot_optimal import LEVEL_WARM_TRY
     from toptray.robot.ocp import LEVEL_BAND, LEVEL_ROWS, RobotOCP
 
     real_solve, calls = RobotOCP.solve, []
 
-    def equality_warm_start_cut_short(self, *args, **kwargs):
+    def two_warm_starts_cut_short(self, *args, **kwargs):
         warm = args[5] is not None
         calls.append((warm, kwargs["level_rows"]))
-        if warm and kwargs["level_rows"] == LEVEL_ROWS[0]:
+        if warm and len(calls) <= 3:
             kwargs["time_left"] = 0.0  # (IPOPT stops at its first deadline check: not converged)
         return real_solve(self, *args, **kwargs)
 
-    monkeypatch.setattr(RobotOCP, "solve", equality_warm_start_cut_short)
+    monkeypatch.setattr(RobotOCP, "solve", two_warm_starts_cut_short)
     task = paper_task()
     res = plan(task, "optimal", robot="panda", tilt=False, compile=False)
     rounds = res.info["rounds"]
-    assert calls[:3] == [(False, LEVEL_ROWS[0]), (True, LEVEL_ROWS[0]), (True, "node bands")]
-    assert [r["attempt"] for r in rounds[:3]] == ["kkt-error", "warm start", LEVEL_WARM_TRY]
-    assert rounds[0]["success"] and not rounds[1]["success"] and rounds[2]["success"]
-    assert all(c == (True, "node bands") for c in calls[2:])  # (the later rounds: the same warm start)
+    assert calls[:4] == [(False, LEVEL_ROWS[0]), (True, LEVEL_ROWS[0]), (True, "node bands"), (False, "node bands")]
+    assert [r["attempt"] for r in rounds[:4]] == ["kkt-error", "warm start", LEVEL_WARM_TRY, "node bands"]
+    assert [r["success"] for r in rounds[:4]] == [True, False, False, True]
+    assert all(c == (True, "node bands") for c in calls[4:])  # (later rounds, if any: that form)
     assert res.status.value == "optimal" and res.check.passed
     assert res.info["level_rows"] == "node bands" and res.info["level_band"] == LEVEL_BAND
     assert res.check.metrics["max_tilt_deg"] <= LEVEL_TILT_DEG

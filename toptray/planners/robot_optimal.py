@@ -471,13 +471,17 @@ LAST_RESORT = ("monotone",)
 #: in all); another form right after the first try took 69 s there
 LEVEL_TRIES = LEVEL_ROWS[1:]
 #: the try of a level NLP's tightening round after its failed primal-dual warm start, where the
-#: rows are still node equalities: the same warm start with the node bands (``LEVEL_ROWS[1]``),
-#: kept by the later rounds once it converges. Right after the warm start, before the primal
-#: tries of ROBOT_ATTEMPTS: no warm start of the robot map's 16 level plans failed (measured
-#: 2026-12-23), so those plans stay as they were; on a 3 cm line, (0.03, 0.01, 0) m with a
-#: 4 mm x 0.1 m cylinder, the first solve converged (78 iterations) and the warm start of its
-#: first tightening round stopped at its 150-iteration cap with multipliers of 1e8, then every
-#: primal try at its 600-iteration cap: a verified but not optimal plan after 37 s
+#: rows are still node equalities: the same warm start with the node bands (``LEVEL_ROWS[1]``);
+#: then the node bands from the same point without multipliers, the primal tries of
+#: ROBOT_ATTEMPTS with the equalities, and the relaxed band last; the later rounds keep the form
+#: that converged. Right after the warm start: no warm start of the robot map's 16 level plans
+#: failed (measured 2026-12-23), so those plans stay as they were. On a 3 cm line,
+#: (0.03, 0.01, 0) m with a 4 mm x 0.1 m cylinder, the first solve converged (78 iterations) and
+#: the warm start of its first tightening round stopped at its 150-iteration cap with
+#: multipliers of 1e8, then every primal try at its 600-iteration cap: a verified but not
+#: optimal plan after 37 s; this try converges there (87 iterations; optimal after 4.5 s). On
+#: (0.02, 0, 0.01) m, 5 mm x 8 cm, it stopped at the cap too and the primal node bands converged
+#: (142 iterations; optimal after 19 s instead of feasible after 48 s)
 LEVEL_WARM_TRY = "warm start, node bands"
 
 
@@ -536,16 +540,22 @@ def _solve_rounds(ocp, rob, task, q0, w0, h_ref, ramp_max, max_rounds, first_tri
         params = ocp.params(task, task.start, margin, limits, torque_scale, h_ref, rate_scale)
         lbx, ubx = ocp.bounds(q0, ramp_max, velocity_scale, pos_margin, MIN_INTERVAL * h_ref)
         tries = list(first_tries) if rnd == 0 else list(ROBOT_ATTEMPTS)
+        level_solver = tries[0] if tries else None  # (the solver of the tries of LEVEL_TRIES)
+        equalities = ocp.level and level_rows == LEVEL_ROWS[0]
         if rnd == 0 and ocp.level and tries:
             tries += LEVEL_TRIES
+        elif rnd > 0 and equalities:
+            # (see LEVEL_WARM_TRY: the node bands first, from the warm start and then primal;
+            # the relaxed band last)
+            tries = [LEVEL_WARM_TRY, LEVEL_TRIES[0]] + tries + [LEVEL_TRIES[1]]
         if lam is not None:
             # a tightening round: the primal-dual warm start first; it can fail where the primal
             # tries (from the same point) do not
-            tries = ["warm start"] + ([LEVEL_WARM_TRY] if ocp.level and level_rows == LEVEL_ROWS[0] else []) + tries
+            tries = ["warm start"] + tries
         for i, attempt in enumerate(tries):
-            level_try = attempt in LEVEL_TRIES  # (in the tries of a level NLP's first solve only)
+            level_try = attempt in LEVEL_TRIES  # (in the tries of a level NLP with node equalities only)
             warm = attempt in ("warm start", LEVEL_WARM_TRY)
-            solver = "kkt-error" if warm else tries[0] if level_try else attempt
+            solver = "kkt-error" if warm else level_solver if level_try else attempt
             rows_form = attempt if level_try else LEVEL_ROWS[1] if attempt == LEVEL_WARM_TRY else level_rows
             sol = ocp.solve(params, lbx, ubx, end, w0, lam if warm else None, velocity_scale,
                             attempt=solver, position_margin=pos_margin, time_left=budget.time_left, level_rows=rows_form)
