@@ -24,6 +24,9 @@ Procedure:
    (by rho^(1.2 * 2^k) for a bound that k earlier rounds have tightened already,
    :data:`REPEAT_OVERSHOOT_FACTOR`) and the problem is re-solved with a primal-dual warm start. Every solve tries the solvers of :data:`toptray.robot.ocp.ROBOT_ATTEMPTS` in
    turn until one converges (the first solve of a start leaves :data:`LAST_RESORT` for step 5).
+   A level NLP (``tilt=False``) has further tries with other forms of its rows: after the
+   failed tries of a first solve (:data:`LEVEL_TRIES`), and after the failed warm start of a
+   tightening round while its rows are still equalities (:data:`LEVEL_WARM_TRY`).
    Where only limits that a slower pass over the same path lowers are exceeded (velocities,
    accelerations, jerks, torque rates), the plan stretched in time by the smallest factor s that
    brings them back (at most 1 + :data:`STRETCH_MAX`) is checked first and, if it passes, is the
@@ -32,8 +35,8 @@ Procedure:
    tray-level plan of the other analytic warm start (``scurve`` after ``paper`` and vice versa);
    the tries of :data:`LAST_RESORT` (the monotone barrier update) are made only after the
    others have failed from both starts. Every round of ``info["rounds"]`` names its ``start``
-   and its ``attempt`` (a try of ROBOT_ATTEMPTS, or ``"warm start"`` for the primal-dual warm
-   start of a tightening round).
+   and its ``attempt`` (a try of ROBOT_ATTEMPTS, ``"warm start"`` for the primal-dual warm
+   start of a tightening round, or a level NLP's form of its rows: LEVEL_TRIES, LEVEL_WARM_TRY).
 6. **Time limit** (``time_limit``, :data:`ROBOT_TIME_LIMIT` by default): no solve (tray-level
    plan of the warm start, robot try, tightening round, start) begins once it has passed, and a
    running robot solve stops at it between two IPOPT iterations (status
@@ -508,7 +511,9 @@ def _solve_rounds(ocp, rob, task, q0, w0, h_ref, ramp_max, max_rounds, first_tri
     """The robot NLP from the guess ``w0``, checked at 1 kHz and tightened (at most
     ``max_rounds`` times); the first solve tries ``first_tries`` (of ROBOT_ATTEMPTS) in turn
     until one converges, every tightening round the primal-dual warm start and then all of
-    ROBOT_ATTEMPTS; once ``budget`` is out of time no further try or round begins, and the
+    ROBOT_ATTEMPTS (a level NLP: with the tries of LEVEL_TRIES after those of its first solve,
+    and with LEVEL_WARM_TRY and the node bands after a failed warm start of a round while its
+    rows are still equalities, the relaxed band last); once ``budget`` is out of time no further try or round begins, and the
     running solve is stopped (:meth:`toptray.robot.ocp.RobotOCP.solve`).
     Returns the last trajectory and solution, the rounds, whether the first solve converged
     and the tightened margin, torque and velocity scales and position margin."""
