@@ -208,8 +208,8 @@ def test_level_robot_plans_verified_or_explained_and_never_faster_than_the_s_cur
     it is reachable (the warm start's IK, now also seeded from the reachability path:
     test_robot_plan's test of it). Release profile, 20 tasks, before the relaxed band: 17
     optimal, 2 feasible (that 2 cm line), 1 infeasible (that line, before the fix), none faster
-    than the S-curve; with the node bands and the relaxed band of the first solve, 14 optimal
-    and 6 feasible; with them also after a failed warm start of a tightening round
+    than the S-curve; with an intermediate fallback of the first solve (the cruise nodes banded,
+    then the relaxed band), 14 optimal and 6 feasible; with them also after a failed warm start of a tightening round
     (LEVEL_WARM_TRY; 2026-12-23), 19 optimal and 1 infeasible (a line joint 2 cannot follow
     with a level tray), none faster than the S-curve, the slowest plans 29-42 s."""
     from toptray.robot.ocp import LEVEL_BAND
