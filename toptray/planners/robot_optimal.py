@@ -564,8 +564,8 @@ def _solve_rounds(ocp, rob, task, q0, w0, h_ref, ramp_max, max_rounds, first_tri
             rows_form = attempt if level_try else LEVEL_ROWS[1] if attempt == LEVEL_WARM_TRY else level_rows
             sol = ocp.solve(params, lbx, ubx, end, w0, lam if warm else None, velocity_scale,
                             attempt=solver, position_margin=pos_margin, time_left=budget.time_left, level_rows=rows_form)
-            if sol["success"] and (level_try or attempt == LEVEL_WARM_TRY):
-                level_rows = rows_form
+            if sol["success"]:
+                level_rows = rows_form  # (the form that converged; unchanged but for a level try)
             if sol["success"] or i + 1 == len(tries) or budget.out_of_time:
                 break
             # IPOPT's barrier update can stall on this non-convex problem: the next try (ROBOT_ATTEMPTS)
