@@ -1053,3 +1053,72 @@ def test_a_node_its_neighbour_s_seed_misses_is_reached_from_the_reachability_pat
                 Limits(0.6, 8.18, 1.18e4, 2.61, 9.0, 1.71e4), margin=0.3)
     res = plan(task, "optimal", robot="panda")
     assert res.ok and res.check.passed, res.message
+
+
+def _tilting_solves_cut_short(monkeypatch, until_level: bool):
+    """Make every solve of the tilting robot NLP stop at once (its time limit 0: IPOPT stops at
+    its first deadline check, not converged); with ``until_level`` only those made before the
+    level robot NLP was solved (LEVEL_START). Returns the calls as (level NLP, cut short)."""
+    from toptray.robot.ocp import RobotOCP
+
+    real_solve, calls = RobotOCP.solve, []
+
+    def solve(self, *args, **kwargs):
+        level_seen = any(level for level, _ in calls)
+        cut = not self.level and not (until_level and level_seen)
+        calls.append((self.level, cut))
+        if cut:
+            kwargs["time_left"] = 0.0
+        return real_solve(self, *args, **kwargs)
+
+    monkeypatch.setattr(RobotOCP, "solve", solve)
+    return calls
+
+
+def test_a_tilting_plan_whose_starts_all_fail_is_solved_from_the_level_robot_optimum(monkeypatch):
+    """Where no try of the tilting robot NLP's first solve converges from the `paper` and the
+    `scurve` starts (here made to; found on a 9 cm line back, left and up, where all six tries
+    ran to their iteration caps), the level robot NLP is solved and the tilting NLP again from
+    its optimum, a feasible point of it (LEVEL_START): the plan is a verified optimum, tilting,
+    and its rounds name that start; the monotone tries of LAST_RESORT are not needed."""
+    from toptray.planners.robot_optimal import LAST_RESORT, LEVEL_START
+
+    calls = _tilting_solves_cut_short(monkeypatch, until_level=True)
+    res = plan(paper_task(), "optimal", robot="panda", compile=False)
+    rounds = res.info["rounds"]
+    first = [r for r in rounds if r["start"] != LEVEL_START]
+    assert {r["start"] for r in first} == {"paper", "scurve"} and not any(r["success"] for r in first)
+    assert not any(r["attempt"] in LAST_RESORT for r in rounds)
+    level = [r for r in rounds if r.get("nlp") == "level"]
+    assert level and all(r["start"] == LEVEL_START for r in level) and level[-1]["success"]
+    assert rounds[-1]["start"] == LEVEL_START and rounds[-1].get("nlp") is None and rounds[-1]["success"]
+    assert any(lv for lv, _ in calls) and not calls[-1][1]
+    assert res.status.value == "optimal" and res.check.passed and not res.info["level_fallback"]
+    assert res.info["level_rows"] is None and res.check.metrics["max_tilt_deg"] > 1.0  # (it tilts: 4-6 deg)
+
+
+def test_a_tilting_plan_no_solve_of_which_converges_returns_the_level_robot_optimum(monkeypatch):
+    """Where no solve of the tilting robot NLP converges at all (here made to: from both
+    analytic starts, from the level robot optimum and with LAST_RESORT's tries), the plan is
+    the level robot NLP's optimum: verified (the Cartesian and joint checks), the tray level,
+    never faster than the S-curve beyond LEVEL_FASTER_TOL, and reported `feasible`, not
+    optimal, saying why."""
+    from toptray.planners.robot_optimal import LAST_RESORT, LEVEL_START
+
+    calls = _tilting_solves_cut_short(monkeypatch, until_level=False)
+    task = paper_task()
+    res = plan(task, "optimal", robot="panda", compile=False)
+    rounds = res.info["rounds"]
+    assert any(r["attempt"] in LAST_RESORT for r in rounds)
+    assert not any(r["success"] for r in rounds if r.get("nlp") != "level")
+    assert any(r["start"] == LEVEL_START and r.get("nlp") is None for r in rounds)
+    assert all(cut for level, cut in calls if not level)
+    assert res.status.value == "feasible" and res.check.passed and res.info["level_fallback"]
+    assert not res.info["optimal"] and res.info["converged"]
+    assert "keeps the tray level" in res.message and "NOT optimal" in res.message
+    assert res.info["level_rows"] is not None and res.check.metrics["max_tilt_deg"] <= LEVEL_TILT_DEG
+    assert res.duration >= plan(task, "scurve").duration * (1 - LEVEL_FASTER_TOL)
+    # the CLI's summary says the tray was kept level, and why; its tray-level reference is the
+    # tilting one of the warm start (not called level)
+    summary = cli._summary(task.replace(start=np.array(res.info["start"])), res, [], 1)
+    assert "the tray kept level (no tilting solve converged)" in summary and "level tray-level optimum" not in summary

@@ -78,8 +78,8 @@ def _plan_robot(task: Task, method: str, options: dict) -> PlanResult:
         result.status, result.message = Status.FAILED, why + time_up
     elif not info["optimal"]:
         result.status = Status.FEASIBLE
-        result.message = (f"solver did not converge ({info['return_status']}){time_up}; the plan passes the checks "
-                          "but is NOT optimal")
+        why = info.get("not_optimal") or f"solver did not converge ({info['return_status']})"
+        result.message = f"{why}{time_up}; the plan passes the checks but is NOT optimal"
     return result
 
 

@@ -267,11 +267,14 @@ def _summary(task: Task, result, baselines, n_samples: int) -> str:
         i = result.info
         T0 = i["tray_level_duration"]
         level = not i.get("tilt", True)
+        # (a tilting plan whose solves all failed: the level robot optimum, LEVEL_START)
+        kept_level = level or i.get("level_fallback", False)
         lines.append(
             f"  robot     Panda from q0 = {np.round(i['start_q'], 3).tolist()}, R starts at {np.round(i['start'], 3).tolist()} m"
-            + ("; the tray kept level" if level else "")
+            + ("; the tray kept level" if kept_level else "")
+            + (" (no tilting solve converged)" if kept_level and not level else "")
             + (f" (its NLP's rows in the form {i['level_rows']!r}, toptray.robot.ocp.LEVEL_ROWS)"
-               if level and i.get("level_rows") not in (None, "node equalities") else "")
+               if kept_level and i.get("level_rows") not in (None, "node equalities") else "")
             + f"; {'level ' if level else ''}tray-level optimum of the "
             f"warm start (its mesh, the middle a true cruise) {T0:.4f} s (robot {100 * (result.duration / T0 - 1):+.1f} %)"
         )

@@ -33,8 +33,11 @@ Procedure:
    result instead of another round (``info["time_scale"]`` = s, else 1).
 5. **Second start.** If no try of the first solve converged, steps 3-4 are repeated from the
    tray-level plan of the other analytic warm start (``scurve`` after ``paper`` and vice versa);
-   the tries of :data:`LAST_RESORT` (the monotone barrier update) are made only after the
-   others have failed from both starts. Every round of ``info["rounds"]`` names its ``start``
+   a tilting plan whose first pass has failed from both is then solved from the level robot
+   NLP's optimum (:data:`LEVEL_START`), and the tries of :data:`LAST_RESORT` (the monotone
+   barrier update) are made only after the others have failed from every start. Should no
+   solve of the tilting NLP converge, the level robot optimum is the plan (verified, not
+   optimal: ``info["level_fallback"]``). Every round of ``info["rounds"]`` names its ``start``
    and its ``attempt`` (a try of ROBOT_ATTEMPTS, ``"warm start"`` for the primal-dual warm
    start of a tightening round, or a level NLP's form of its rows: LEVEL_TRIES, LEVEL_WARM_TRY).
 6. **Time limit** (``time_limit``, :data:`ROBOT_TIME_LIMIT` by default): no solve (tray-level
@@ -486,6 +489,18 @@ LEVEL_TRIES = LEVEL_ROWS[1:]
 #: (0.02, 0, 0.01) m, 5 mm x 8 cm, it stopped at the cap too and the primal node bands converged
 #: (142 iterations; optimal after 19 s instead of feasible after 48 s)
 LEVEL_WARM_TRY = "warm start, node bands"
+#: the start of a tilting plan (``tilt=True``) made only after the first pass of tries (every
+#: try but LAST_RESORT's) has failed from both analytic starts: the level robot NLP
+#: (``RobotOCP(level=True)``, its first solve from the level tray-level optimum) is solved, and
+#: its optimum, a feasible point of the tilting NLP (the same variables, fewer rows), is the
+#: tilting NLP's guess. Should the tilting NLP fail from there too (and with LAST_RESORT's tries
+#: from the analytic starts), the level plan is returned, verified but not optimal
+#: (``info["not_optimal"]``; ``info["level_rows"]`` names its rows' form). Found by a sample of
+#: random robot tasks: a 9 cm line back, left and up from the ready configuration,
+#: (-0.045, 0.049, 0.059) m, with a 14 mm x 0.15 m cylinder: all six tries from the two starts ran
+#: to the 600-iteration cap (91 s, a failed plan); the level NLP converged (600 + 170 + 13
+#: iterations, 15 s, 0.4894 s) and the tilting NLP from its optimum in 103 + 14 (2.1 s) to 0.4808 s
+LEVEL_START = "level robot optimum"
 
 
 def _start_guess(ocp, rob, task, q0, N, n_cruise, interior, solver, start, budget: Budget,
@@ -674,6 +689,7 @@ def plan_robot(task: Task, *, robot="panda", start_q=None, tray_offset: float = 
     passes = [p for p in (tuple(a for a in ROBOT_ATTEMPTS if a not in LAST_RESORT),
                           tuple(a for a in ROBOT_ATTEMPTS if a in LAST_RESORT)) if p]
     rounds, guesses, out, usable = [], {}, None, None
+    level = None  # (the level robot NLP's plan of LEVEL_START: its result and guess)
     for tries in passes:
         for start in starts:
             if out is not None and budget.out_of_time:
@@ -694,7 +710,35 @@ def plan_robot(task: Task, *, robot="panda", start_q=None, tray_offset: float = 
                 break
         if out is None or out["first_converged"] or budget.out_of_time:
             break
+        if tilt and level is None and tries == passes[0]:
+            # LEVEL_START: the level robot NLP, then the tilting one from its optimum
+            level_ocp = get_robot_ocp(tray_offset, N, interior, n_cruise, solver, derivatives, True)
+            lg = _start_guess(level_ocp, rob, task, q0, N, n_cruise, interior, solver, starts[0], budget, compile,
+                              False, reach)
+            level_out = _solve_rounds(level_ocp, rob, task, q0, lg["w0"], lg["h_ref"], lg["ramp_max"], max_rounds, tries,
+                                      budget) if not budget.out_of_time else None
+            if level_out is not None:
+                for r in level_out["rounds"]:
+                    r["start"], r["nlp"] = LEVEL_START, "level"
+                rounds += level_out["rounds"]
+            level = (level_out, lg, level_ocp) if level_out is not None and level_out["rounds"][-1]["success"] else ()
+            if level and not budget.out_of_time:
+                tilted = _solve_rounds(ocp, rob, task, q0, level_out["sol"]["w"], lg["h_ref"], lg["ramp_max"], max_rounds,
+                                       tries, budget)
+                for r in tilted["rounds"]:
+                    r["start"] = LEVEL_START
+                rounds += tilted["rounds"]
+                if tilted["traj"] is not None:
+                    out, usable = tilted, (tilted, guesses[starts[0]])
+                if tilted["first_converged"]:
+                    g = guesses[starts[0]]  # (the tray-level reference of the plan: the first start's)
+                    break
     time_up = budget.out_of_time
+    level_fallback = bool(level) and out is not None and not out["first_converged"]
+    if level_fallback:
+        # no tilting solve converged: the level robot optimum, a verified plan that is not optimal
+        level_out, lg, ocp = level
+        out, g = level_out, guesses[starts[0]]
     if out is None:
         # where the time went: the NLP's build (the first plan of a shape in a process) counts
         t_guess = time.monotonic() - t0
@@ -716,7 +760,10 @@ def plan_robot(task: Task, *, robot="panda", start_q=None, tray_offset: float = 
         # the form of the level rows of the returned plan's NLP (None: tilting, see LEVEL_TRIES)
         # and their widest band [rad]
         "level_rows": out["level_rows"],
-        "level_band": None if tilt else LEVEL_RELAXED_BAND if out["level_rows"] == "relaxed" else LEVEL_BAND,
+        "level_band": None if out["level_rows"] is None else LEVEL_RELAXED_BAND if out["level_rows"] == "relaxed"
+        else LEVEL_BAND,
+        # whether the plan is LEVEL_START's level robot optimum because no tilting solve converged
+        "level_fallback": level_fallback,
         "kinematics_backend": ocp.backend,
         "derivatives": ocp.derivatives,
         "solver": solver,
@@ -749,6 +796,11 @@ def plan_robot(task: Task, *, robot="panda", start_q=None, tray_offset: float = 
         "time_limit": time_limit,
         "time_limit_reached": time_up,
     }
+    if level_fallback:
+        info["optimal"] = False
+        info["not_optimal"] = ("the plan keeps the tray level: no solve of the tilting robot NLP converged (from the "
+                               f"{' and '.join(starts)} starts, nor from the level robot optimum); it is the level robot "
+                               "NLP's optimum")
     if traj is None:
         raise SolverFailed(f"the robot-level solver failed ({info['return_status']}) without a usable iterate"
                            + (f"; the {time_limit:g} s time limit ran out" if time_up else ""), info)
