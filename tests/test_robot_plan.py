@@ -1084,7 +1084,7 @@ def test_a_tilting_plan_whose_starts_all_fail_is_solved_from_the_level_robot_opt
     from toptray.planners.robot_optimal import LAST_RESORT, LEVEL_START
 
     calls = _tilting_solves_cut_short(monkeypatch, until_level=True)
-    res = plan(paper_task(), "optimal", robot="panda", compile=False)
+    res = plan(Task(np.array([0.2, 0.0, 0.0]), Cylinder(0.008, 0.2)), "optimal", robot="panda", compile=False)
     rounds = res.info["rounds"]
     first = [r for r in rounds if r["start"] != LEVEL_START]
     assert {r["start"] for r in first} == {"paper", "scurve"} and not any(r["success"] for r in first)
@@ -1094,7 +1094,7 @@ def test_a_tilting_plan_whose_starts_all_fail_is_solved_from_the_level_robot_opt
     assert rounds[-1]["start"] == LEVEL_START and rounds[-1].get("nlp") is None and rounds[-1]["success"]
     assert any(lv for lv, _ in calls) and not calls[-1][1]
     assert res.status.value == "optimal" and res.check.passed and not res.info["level_fallback"]
-    assert res.info["level_rows"] is None and res.check.metrics["max_tilt_deg"] > 1.0  # (it tilts: 4-6 deg)
+    assert res.info["level_rows"] is None and res.check.metrics["max_tilt_deg"] > 1.0  # (it tilts)
 
 
 def test_a_tilting_plan_no_solve_of_which_converges_returns_the_level_robot_optimum(monkeypatch):
@@ -1106,7 +1106,7 @@ def test_a_tilting_plan_no_solve_of_which_converges_returns_the_level_robot_opti
     from toptray.planners.robot_optimal import LAST_RESORT, LEVEL_START
 
     calls = _tilting_solves_cut_short(monkeypatch, until_level=False)
-    task = paper_task()
+    task = Task(np.array([0.2, 0.0, 0.0]), Cylinder(0.008, 0.2))
     res = plan(task, "optimal", robot="panda", compile=False)
     rounds = res.info["rounds"]
     assert any(r["attempt"] in LAST_RESORT for r in rounds)
