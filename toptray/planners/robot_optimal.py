@@ -521,6 +521,28 @@ def _start_guess(ocp, rob, task, q0, N, n_cruise, interior, solver, start, budge
             "tray_info": tray_info, "guess_limits": guess_limits}
 
 
+def _from_level_optimum(ocp, rob, task, q0, tray_offset, N, interior, n_cruise, solver, derivatives, start, budget,
+                        compile, reach, max_rounds, tries):
+    """:data:`LEVEL_START`: the level robot NLP from the level tray-level optimum of ``start``,
+    then, if that converged, the tilting NLP ``ocp`` from its optimum, each first solve with
+    ``tries``. Returns (the level plan as (result, guess, level NLP) if it converged, else (),
+    the level NLP's rounds, the tilting result or None if it was not solved); the rounds carry
+    the start, the level NLP's also ``"nlp": "level"``."""
+    level_ocp = get_robot_ocp(tray_offset, N, interior, n_cruise, solver, derivatives, True)
+    lg = _start_guess(level_ocp, rob, task, q0, N, n_cruise, interior, solver, start, budget, compile, False, reach)
+    if budget.out_of_time:
+        return (), [], None
+    level_out = _solve_rounds(level_ocp, rob, task, q0, lg["w0"], lg["h_ref"], lg["ramp_max"], max_rounds, tries, budget)
+    for r in level_out["rounds"]:
+        r["start"], r["nlp"] = LEVEL_START, "level"
+    if not level_out["rounds"][-1]["success"] or budget.out_of_time:
+        return (), level_out["rounds"], None
+    tilted = _solve_rounds(ocp, rob, task, q0, level_out["sol"]["w"], lg["h_ref"], lg["ramp_max"], max_rounds, tries,
+                           budget)
+    for r in tilted["rounds"]:
+        r["start"] = LEVEL_START
+    return (level_out, lg, level_ocp), level_out["rounds"], tilted
+
 def _solve_rounds(ocp, rob, task, q0, w0, h_ref, ramp_max, max_rounds, first_tries=tuple(ROBOT_ATTEMPTS),
                   budget: Budget | None = None):
     """The robot NLP from the guess ``w0``, checked at 1 kHz and tightened (at most
@@ -689,7 +711,7 @@ def plan_robot(task: Task, *, robot="panda", start_q=None, tray_offset: float = 
     passes = [p for p in (tuple(a for a in ROBOT_ATTEMPTS if a not in LAST_RESORT),
                           tuple(a for a in ROBOT_ATTEMPTS if a in LAST_RESORT)) if p]
     rounds, guesses, out, usable = [], {}, None, None
-    level = None  # (the level robot NLP's plan of LEVEL_START: its result and guess)
+    level = None  # (LEVEL_START's level robot plan: its result, guess and NLP; () if it failed)
     for tries in passes:
         for start in starts:
             if out is not None and budget.out_of_time:
@@ -711,22 +733,11 @@ def plan_robot(task: Task, *, robot="panda", start_q=None, tray_offset: float = 
         if out is None or out["first_converged"] or budget.out_of_time:
             break
         if tilt and level is None and tries == passes[0]:
-            # LEVEL_START: the level robot NLP, then the tilting one from its optimum
-            level_ocp = get_robot_ocp(tray_offset, N, interior, n_cruise, solver, derivatives, True)
-            lg = _start_guess(level_ocp, rob, task, q0, N, n_cruise, interior, solver, starts[0], budget, compile,
-                              False, reach)
-            level_out = _solve_rounds(level_ocp, rob, task, q0, lg["w0"], lg["h_ref"], lg["ramp_max"], max_rounds, tries,
-                                      budget) if not budget.out_of_time else None
-            if level_out is not None:
-                for r in level_out["rounds"]:
-                    r["start"], r["nlp"] = LEVEL_START, "level"
-                rounds += level_out["rounds"]
-            level = (level_out, lg, level_ocp) if level_out is not None and level_out["rounds"][-1]["success"] else ()
-            if level and not budget.out_of_time:
-                tilted = _solve_rounds(ocp, rob, task, q0, level_out["sol"]["w"], lg["h_ref"], lg["ramp_max"], max_rounds,
-                                       tries, budget)
-                for r in tilted["rounds"]:
-                    r["start"] = LEVEL_START
+            level, level_rounds, tilted = _from_level_optimum(ocp, rob, task, q0, tray_offset, N, interior, n_cruise,
+                                                              solver, derivatives, starts[0], budget, compile, reach,
+                                                              max_rounds, tries)
+            rounds += level_rounds
+            if tilted is not None:
                 rounds += tilted["rounds"]
                 if tilted["traj"] is not None:
                     out, usable = tilted, (tilted, guesses[starts[0]])
@@ -737,8 +748,8 @@ def plan_robot(task: Task, *, robot="panda", start_q=None, tray_offset: float = 
     level_fallback = bool(level) and out is not None and not out["first_converged"]
     if level_fallback:
         # no tilting solve converged: the level robot optimum, a verified plan that is not optimal
-        level_out, lg, ocp = level
-        out, g = level_out, guesses[starts[0]]
+        out, _, ocp = level
+        g = guesses[starts[0]]
     if out is None:
         # where the time went: the NLP's build (the first plan of a shape in a process) counts
         t_guess = time.monotonic() - t0
