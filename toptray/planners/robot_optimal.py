@@ -499,7 +499,10 @@ LEVEL_WARM_TRY = "warm start, node bands"
 #: random robot tasks: a 9 cm line back, left and up from the ready configuration,
 #: (-0.045, 0.049, 0.059) m, with a 14 mm x 0.15 m cylinder: all six tries from the two starts ran
 #: to the 600-iteration cap (91 s, a failed plan); the level NLP converged (600 + 170 + 13
-#: iterations, 15 s, 0.4894 s) and the tilting NLP from its optimum in 103 + 14 (2.1 s) to 0.4808 s
+#: iterations, 15 s, 0.4894 s) and the tilting NLP from its optimum in 103 + 14 (2.1 s) to 0.4808 s.
+#: On (-0.046, 0.010, 0.048) m with a 9.6 mm x 0.13 m cylinder the tilting NLP failed from the level
+#: optimum too (and with the monotone tries): the verified level plan, 0.4143 s, after 128 s
+#: instead of a failed one
 LEVEL_START = "level robot optimum"
 
 
