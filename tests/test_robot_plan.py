@@ -1122,3 +1122,31 @@ def test_a_tilting_plan_no_solve_of_which_converges_returns_the_level_robot_opti
     # tilting one of the warm start (not called level)
     summary = cli._summary(task.replace(start=np.array(res.info["start"])), res, [], 1)
     assert "the tray kept level (no tilting solve converged)" in summary and "level tray-level optimum" not in summary
+
+
+def test_a_tilting_first_solve_whose_tries_fail_tries_the_node_line_bands_next(monkeypatch):
+    """Where the tries of a tilting robot NLP's first solve fail with the node line equalities
+    (here made to: stopped by their time limit at once; found on a 7 cm line, where the
+    intervals collapsed and the line multipliers reached 1e18), the next try from the same start
+    has every node's line rows within the interior points' band (TILTING_TRIES, "node bands"):
+    the plan is a verified optimum from the `paper` start, its tightening rounds keep that form
+    (``info["line_rows"]``), and no other start is needed."""
+    from toptray.planners.robot_optimal import TILTING_TRIES
+    from toptray.robot.ocp import LEVEL_ROWS, RobotOCP
+
+    real_solve, forms = RobotOCP.solve, []
+
+    def equalities_cut_short(self, *args, **kwargs):
+        forms.append(kwargs["level_rows"])
+        if kwargs["level_rows"] == LEVEL_ROWS[0] and args[5] is None:
+            kwargs["time_left"] = 0.0  # (IPOPT stops at its first deadline check: not converged)
+        return real_solve(self, *args, **kwargs)
+
+    monkeypatch.setattr(RobotOCP, "solve", equalities_cut_short)
+    res = plan(Task(np.array([0.2, 0.0, 0.0]), Cylinder(0.008, 0.2)), "optimal", robot="panda", compile=False)
+    rounds = res.info["rounds"]
+    assert [r["attempt"] for r in rounds[:3]] == ["kkt-error", "filter", TILTING_TRIES[0]]
+    assert [r["success"] for r in rounds[:3]] == [False, False, True] and {r["start"] for r in rounds} == {"paper"}
+    assert set(forms[2:]) == {"node bands"}  # (the tightening rounds, if any, keep the form)
+    assert res.status.value == "optimal" and res.check.passed
+    assert res.info["line_rows"] == "node bands" and res.info["level_rows"] is None and not res.info["level_fallback"]

@@ -476,6 +476,17 @@ LAST_RESORT = ("monotone",)
 #: converge for stays as it was: on the steep lift (0.1, 0, 0.3) m the filter try converges (34 s
 #: in all); another form right after the first try took 69 s there
 LEVEL_TRIES = LEVEL_ROWS[1:]
+#: the try of a tilting NLP's first solve from a start after those of its pass failed: every
+#: node's line rows as bands (``LEVEL_ROWS[1]``, "node bands": the tilting NLP has no level rows),
+#: for the reason they help a level NLP: on a short line the intervals collapse to their lower
+#: bound and the line equalities of neighbouring nodes nearly repeat each other. Found on
+#: (-0.046, 0.010, 0.048) m with a 9.6 mm x 0.13 m cylinder: every try with the equalities ran to
+#: its 600-iteration cap or failed in its step computation, from the `paper`, `scurve` and level
+#: optimum starts (the line multipliers of the last iterate 1e18, the collapsed intervals 1e-4 of
+#: the time unit); with the bands the first try converged from each (280, 205 and 80 iterations,
+#: 0.4083, 0.4133 and 0.4050 s); the plan was the verified level plan (0.4143 s) after 128 s.
+#: Where it converges, the tightening rounds keep the form (``info["line_rows"]``)
+TILTING_TRIES = LEVEL_ROWS[1:2]
 #: the try of a level NLP's tightening round after its failed primal-dual warm start, where the
 #: rows are still node equalities: the same warm start with the node bands (``LEVEL_ROWS[1]``);
 #: then the node bands from the same point without multipliers, the primal tries of
@@ -587,8 +598,8 @@ def _solve_rounds(ocp, rob, task, q0, w0, h_ref, ramp_max, max_rounds, first_tri
         tries = list(first_tries) if rnd == 0 else list(ROBOT_ATTEMPTS)
         level_solver = tries[0] if tries else None  # (the solver of the tries of LEVEL_TRIES)
         equalities = ocp.level and level_rows == LEVEL_ROWS[0]
-        if rnd == 0 and ocp.level and tries:
-            tries += LEVEL_TRIES
+        if rnd == 0 and tries:
+            tries += LEVEL_TRIES if ocp.level else TILTING_TRIES
         elif rnd > 0 and equalities:
             # (see LEVEL_WARM_TRY: the node bands first, from the warm start and then primal;
             # the relaxed band last)
@@ -598,7 +609,7 @@ def _solve_rounds(ocp, rob, task, q0, w0, h_ref, ramp_max, max_rounds, first_tri
             # tries (from the same point) do not
             tries = ["warm start"] + tries
         for i, attempt in enumerate(tries):
-            level_try = attempt in LEVEL_TRIES  # (in the tries of a level NLP with node equalities only)
+            level_try = attempt in LEVEL_TRIES  # (a try of another form of the rows: LEVEL_TRIES, TILTING_TRIES)
             warm = attempt in ("warm start", LEVEL_WARM_TRY)
             solver = "kkt-error" if warm else level_solver if level_try else attempt
             rows_form = attempt if level_try else LEVEL_ROWS[1] if attempt == LEVEL_WARM_TRY else level_rows
@@ -653,7 +664,7 @@ def _solve_rounds(ocp, rob, task, q0, w0, h_ref, ramp_max, max_rounds, first_tri
     return {"traj": traj, "sol": sol, "rounds": rounds, "first_converged": first_converged, "time_scale": time_scale,
             "margin": margin,
             "torque_scale": torque_scale, "rate_scale": rate_scale, "velocity_scale": velocity_scale,
-            "position_margin": pos_margin, "level_rows": level_rows if ocp.level else None}
+            "position_margin": pos_margin, "level_rows": level_rows if ocp.level else None, "rows_form": level_rows}
 
 
 def plan_robot(task: Task, *, robot="panda", start_q=None, tray_offset: float = DEFAULT_TRAY_OFFSET, N: int = DEFAULT_ROBOT_N,
@@ -778,6 +789,8 @@ def plan_robot(task: Task, *, robot="panda", start_q=None, tray_offset: float = 
         else LEVEL_BAND,
         # whether the plan is LEVEL_START's level robot optimum because no tilting solve converged
         "level_fallback": level_fallback,
+        # the form of the node line rows of the returned plan's NLP (TILTING_TRIES, LEVEL_TRIES)
+        "line_rows": LEVEL_ROWS[1] if out["rows_form"] == LEVEL_ROWS[1] else LEVEL_ROWS[0],
         "kinematics_backend": ocp.backend,
         "derivatives": ocp.derivatives,
         "solver": solver,

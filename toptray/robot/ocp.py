@@ -145,7 +145,8 @@ INNER_LINE_BAND = 1e-5
 #: 0.0006 deg, which moves the paper cylinder's centre of pressure by 0.01 % of its radius
 LEVEL_BAND = 1e-5
 #: the forms of a level NLP's rows (:meth:`RobotOCP.constraint_bounds`; the tries of
-#: :data:`toptray.planners.robot_optimal.LEVEL_TRIES` after the tries of a start that failed):
+#: :data:`toptray.planners.robot_optimal.LEVEL_TRIES` after the tries of a start that failed; a
+#: tilting NLP has the first two for its line rows, :data:`~toptray.planners.robot_optimal.TILTING_TRIES`):
 #:
 #: - "node equalities" (the default): the line and level rows as above;
 #: - "node bands": the line and level rows of every node within INNER_LINE_BAND and LEVEL_BAND,
@@ -485,8 +486,8 @@ class RobotOCP:
     def constraint_bounds(self, end_position, velocity_scale: float = 1.0, position_margin=0.0,
                           level_rows: str = LEVEL_ROWS[0]):
         """(lbg, ubg) of the rows; ``level_rows``: the form of a level NLP's line and level rows
-        (:data:`LEVEL_ROWS`)."""
-        if level_rows not in LEVEL_ROWS or (level_rows != LEVEL_ROWS[0] and not self.level):
+        (:data:`LEVEL_ROWS`), or of a tilting NLP's line rows (its first two forms)."""
+        if level_rows not in LEVEL_ROWS or (level_rows == "relaxed" and not self.level):
             raise ValueError(f"level rows {level_rows!r} for a {'level' if self.level else 'tilting'} NLP")
         lim = self.robot.limits
         inf = np.inf
@@ -518,11 +519,13 @@ class RobotOCP:
             lbg[first:first + 2], ubg[first:first + 2] = -inf, inf
             for k in free_line_nodes(self.K):
                 lbg[k * rows + first:k * rows + first + 2], ubg[k * rows + first:k * rows + first + 2] = -b, b
-        if level_rows == "node bands":  # every node's line and level rows as bands (the first node's stay free)
+        if level_rows == "node bands":  # every node's line (and level) rows as bands (the first node's stay free)
             for k in range(1, self.K):
-                line, level = slice(k * rows + NXS, k * rows + NXS + 2), slice(k * rows + first, k * rows + first + 2)
+                line = slice(k * rows + NXS, k * rows + NXS + 2)
                 lbg[line], ubg[line] = np.minimum(lbg[line], -d), np.maximum(ubg[line], d)
-                lbg[level], ubg[level] = np.minimum(lbg[level], -b), np.maximum(ubg[level], b)
+                if self.level:
+                    level = slice(k * rows + first, k * rows + first + 2)
+                    lbg[level], ubg[level] = np.minimum(lbg[level], -b), np.maximum(ubg[level], b)
         return lbg, ubg
 
     def attempt_solver(self, attempt: str):
