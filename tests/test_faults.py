@@ -189,14 +189,15 @@ def test_a_crashed_last_start_keeps_the_earlier_starts_iterate(monkeypatch):
 
 def test_a_crashed_last_robot_start_keeps_the_earlier_starts_iterate(monkeypatch):
     """The robot NLP: the first start's tries end without converging (the first solve's real
-    iterate, reported as stopped at the cap), every later solve crashes (NaN). The result is
-    that iterate, labelled as not converged, not 'no usable iterate'."""
+    iterate, reported as stopped at the cap: its three tries, with TILTING_TRIES), every later
+    solve crashes (NaN). The result is that iterate, labelled as not converged, not 'no usable
+    iterate'."""
     import toptray.robot.ocp as robot_ocp
 
     real, outputs = robot_ocp.scaled_solve, []
 
     def not_converged_then_nan(*args, **kwargs):
-        if len(outputs) >= 2:
+        if len(outputs) >= 3:
             return _nan_solve(*args, **kwargs)
         out = outputs[0] if outputs else real(*args, **kwargs)
         outputs.append(out)

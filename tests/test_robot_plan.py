@@ -907,8 +907,20 @@ def test_the_level_tray_nlp_holds_the_normal_vertical_at_every_point():
         assert np.all(lbc[lv] == -LEVEL_BAND) and np.all(ubc[lv] == LEVEL_BAND)
         changed[line] = changed[lv] = True
     assert np.array_equal(lbc[~changed], lbg[~changed]) and np.array_equal(ubc[~changed], ubg[~changed])
+    # a tilting NLP has no level rows: "node bands" bands its node line rows alone (TILTING_TRIES),
+    # and the relaxed form is refused
+    lbt, ubt = tilting.constraint_bounds(np.zeros(3))
+    lbn, ubn = tilting.constraint_bounds(np.zeros(3), level_rows="node bands")
+    rows_t = NXS + tilting.n_path
+    changed = np.zeros(lbt.size, bool)
+    for k in range(1, tilting.K):
+        line = slice(k * rows_t + NXS, k * rows_t + NXS + 2)
+        free = k in free_line_nodes(tilting.K)
+        assert np.all(lbn[line] == (-np.inf if free else -INNER_LINE_BAND)) and np.all(ubn[line] == -lbn[line])
+        changed[line] = True
+    assert np.array_equal(lbn[~changed], lbt[~changed]) and np.array_equal(ubn[~changed], ubt[~changed])
     with pytest.raises(ValueError):
-        tilting.constraint_bounds(np.zeros(3), level_rows="node bands")
+        tilting.constraint_bounds(np.zeros(3), level_rows="relaxed")
 
 
 def test_a_level_plan_whose_first_try_fails_tries_the_other_forms_of_its_rows_and_keeps_the_one_that_converged(
