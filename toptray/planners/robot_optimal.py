@@ -26,7 +26,8 @@ Procedure:
    turn until one converges (the first solve of a start leaves :data:`LAST_RESORT` for step 5).
    A level NLP (``tilt=False``) has further tries with other forms of its rows: after the
    failed tries of a first solve (:data:`LEVEL_TRIES`), and after the failed warm start of a
-   tightening round while its rows are still equalities (:data:`LEVEL_WARM_TRY`).
+   tightening round while its rows are still equalities (:data:`LEVEL_WARM_TRY`); a tilting
+   NLP's first solve has one, its node line rows as bands (:data:`TILTING_TRIES`).
    Where only limits that a slower pass over the same path lowers are exceeded (velocities,
    accelerations, jerks, torque rates), the plan stretched in time by the smallest factor s that
    brings them back (at most 1 + :data:`STRETCH_MAX`) is checked first and, if it passes, is the
