@@ -568,7 +568,8 @@ def _solve_rounds(ocp, rob, task, q0, w0, h_ref, ramp_max, max_rounds, first_tri
     rows are still equalities, the relaxed band last); once ``budget`` is out of time no further try or round begins, and the
     running solve is stopped (:meth:`toptray.robot.ocp.RobotOCP.solve`).
     Returns the last trajectory and solution, the rounds, whether the first solve converged
-    and the tightened margin, torque and velocity scales and position margin."""
+    and the tightened margin, torque and velocity scales and position margin, and the form of
+    the rows it ended with (``rows_form``, :data:`toptray.robot.ocp.LEVEL_ROWS`)."""
     end = task.start + task.delta
     margin, limits, torque_scale, rate_scale, velocity_scale = task.margin, task.limits, 1.0, 1.0, 1.0
     pos_margin = np.zeros(NJ)
@@ -665,7 +666,7 @@ def _solve_rounds(ocp, rob, task, q0, w0, h_ref, ramp_max, max_rounds, first_tri
     return {"traj": traj, "sol": sol, "rounds": rounds, "first_converged": first_converged, "time_scale": time_scale,
             "margin": margin,
             "torque_scale": torque_scale, "rate_scale": rate_scale, "velocity_scale": velocity_scale,
-            "position_margin": pos_margin, "level_rows": level_rows if ocp.level else None, "rows_form": level_rows}
+            "position_margin": pos_margin, "rows_form": level_rows}
 
 
 def plan_robot(task: Task, *, robot="panda", start_q=None, tray_offset: float = DEFAULT_TRAY_OFFSET, N: int = DEFAULT_ROBOT_N,
@@ -785,9 +786,8 @@ def plan_robot(task: Task, *, robot="panda", start_q=None, tray_offset: float = 
         "tilt": tilt,
         # the form of the level rows of the returned plan's NLP (None: tilting, see LEVEL_TRIES)
         # and their widest band [rad]
-        "level_rows": out["level_rows"],
-        "level_band": None if out["level_rows"] is None else LEVEL_RELAXED_BAND if out["level_rows"] == "relaxed"
-        else LEVEL_BAND,
+        "level_rows": out["rows_form"] if ocp.level else None,
+        "level_band": None if not ocp.level else LEVEL_RELAXED_BAND if out["rows_form"] == "relaxed" else LEVEL_BAND,
         # whether the plan is LEVEL_START's level robot optimum because no tilting solve converged
         "level_fallback": level_fallback,
         # the form of the node line rows of the returned plan's NLP (TILTING_TRIES, LEVEL_TRIES)
