@@ -41,10 +41,10 @@ def test_compiled_tray_functions_equal_casadis_and_serve_every_mesh(tmp_path, mo
     derivatives="cached" uses them, CasADi's evaluation before they exist."""
     monkeypatch.setenv("TOPTRAY_CACHE", str(tmp_path))
     before = TrayOCP(3, derivatives="cached")
-    assert before.derivatives == "sx" and not list(tmp_path.glob("*.so"))
+    assert before.derivatives == "sx" and not list(tmp_path.glob("tray_stage_*.so"))
     fresh = TrayOCP(6, derivatives="compiled")
     assert fresh.derivatives == "compiled"
-    assert len(list(tmp_path.glob("*.so"))) == len(COMPILED_TRAY_FUNCTIONS)
+    assert len(list(tmp_path.glob("tray_stage_*.so"))) == len(COMPILED_TRAY_FUNCTIONS)  # (and the LDL library, toptray.linear_solver)
     monkeypatch.setenv("CC", str(tmp_path / "no-such-compiler"))
     for N in (3, 6):
         ref, found = TrayOCP(N), TrayOCP(N, derivatives="cached")
@@ -104,4 +104,4 @@ def test_cli_compile_without_a_compiler_exit_2(tmp_path, monkeypatch, capsys, fr
 def test_cli_compile_applies_to_the_optimal_method_only(capsys):
     code, out, err = run(["plan", "--method", "paper", "--compile"], capsys)
     assert code == 2 and out == ""
-    assert "--compile apply to --method optimal, not 'paper'" in err and err.count("\n") == 1
+    assert "--compile and --linear-solver apply to --method optimal, not 'paper'" in err and err.count("\n") == 1

@@ -394,11 +394,11 @@ def test_leaving_out_the_parameter_multipliers_leaves_the_plan_the_same(monkeypa
     ours = plan(paper_task(), "optimal")
     shapes = {}
 
-    def with_defaults(N, interior, solver, options, derivatives, middle=1):
+    def with_defaults(N, interior, solver, options, derivatives, middle=1, linear_solver="auto"):
         if middle not in shapes:
             # (CasADi's evaluation: the compiled stage functions have no derivatives to give those multipliers)
             shapes[middle] = ocp_mod.TrayOCP(N, interior, solver, (("calc_lam_p", True), ("no_nlp_grad", False)),
-                                             "sx", middle)
+                                             "sx", middle, linear_solver)
         return shapes[middle]
 
     monkeypatch.setattr(opt_mod, "get_ocp", with_defaults)
@@ -438,7 +438,9 @@ def test_an_optimum_behind_a_paper_plan_that_beats_the_s_curve_is_followed_by_th
                        angular_jerk=19434.499269733442))
     paper, scurve = plan(task, "paper").duration, plan(task, "scurve").duration
     assert paper < scurve  # tilting pays
-    res = plan(task, "optimal")
+    # (with MUMPS, as found: toptray's LDLT, the default linear solver since, finds a faster
+    # optimum from the paper start, so the S-curve start is not needed there)
+    res = plan(task, "optimal", linear_solver="mumps")
     assert res.status is Status.OPTIMAL, res.message
     starts = [(r["start"], r["tilt"]) for r in res.info["rounds"]]
     assert starts[0] == ("paper", True) and ("scurve", True) in starts

@@ -130,6 +130,10 @@ def build_parser() -> argparse.ArgumentParser:
                         "jerk): skips the re-solve with it free, which about doubles the iterations and shortens plans by "
                         "0.6 %% on average, up to about 5 %% on short lines")
     g.add_argument("--solver", choices=["ipopt", "fatrop"], default="ipopt", help="NLP solver (default ipopt)")
+    g.add_argument("--linear-solver", choices=["auto", "mumps", "ldl"], default="auto", dest="linear_solver",
+                   help="IPOPT's linear solver for the tray-level NLP: ldl, toptray's sparse LDL^T compiled with the "
+                        "system's C compiler (once, under a second, into the cache), or mumps; auto (default): ldl "
+                        "where a C compiler works, else mumps")
     g.add_argument("--warm-start", choices=["paper", "scurve", "cold"], default="paper", dest="warm_start",
                    help="initial guess (default paper; cold: a straight-line guess, for comparison)")
     g.add_argument("--mesh", type=int, default=None, metavar="N",
@@ -318,10 +322,14 @@ def _cmd_plan(args) -> int:
         if args.true_cruise:
             raise InvalidInput("--true-cruise applies to tray-level plans: the middle intervals of a --robot plan "
                                "are always free")
+        if args.linear_solver != "auto":
+            raise InvalidInput(f"--linear-solver {args.linear_solver} applies to tray-level plans, not to --robot")
     if args.method == "optimal":
         options = {"solver": args.solver, "warm_start": args.warm_start, "tilt": not args.no_tilt}
         if args.true_cruise:
             options["free_middle"] = False
+        if args.linear_solver != "auto":
+            options["linear_solver"] = args.linear_solver
         if args.mesh is not None:
             if args.mesh < 2:
                 raise InvalidInput(f"--mesh must be an integer >= 2, got {args.mesh}")
@@ -339,9 +347,9 @@ def _cmd_plan(args) -> int:
         if args.compile:
             options["compile"] = True
     elif (args.no_tilt or args.true_cruise or args.mesh is not None or args.solver != "ipopt"
-          or args.warm_start != "paper" or args.time_limit is not None or args.compile):
-        raise InvalidInput(f"--no-tilt, --true-cruise, --solver, --warm-start, --mesh, --time-limit and --compile apply "
-                           f"to --method optimal, not {args.method!r}")
+          or args.warm_start != "paper" or args.time_limit is not None or args.compile or args.linear_solver != "auto"):
+        raise InvalidInput(f"--no-tilt, --true-cruise, --solver, --warm-start, --mesh, --time-limit, --compile and "
+                           f"--linear-solver apply to --method optimal, not {args.method!r}")
     result = plan(task, args.method, **options)
     if not result.ok:
         if args.json:

@@ -69,6 +69,8 @@ import numpy as np
 
 from .compiled import renamed, stage_library
 from .deadline import DeadlineExceeded, IterationDeadline, call_with_deadline
+from .linear_solver import ipopt_options as linear_solver_options
+from .linear_solver import resolve as resolve_linear_solver
 from .model import Cylinder, Task
 from .physics import contact_state
 from .stagewise import (derivation_key, final_derivatives, mapped_constraints, no_final_rows, stage_derivatives,
@@ -469,12 +471,17 @@ class TrayOCP:
     """
 
     def __init__(self, N: int, interior: int = 2, solver: str = "ipopt", options: tuple = (), derivatives: str = "sx",
-                 middle: int = 1):
+                 middle: int = 1, linear_solver: str = "auto"):
         if solver not in ("ipopt", "fatrop"):
             raise ValueError(f"unknown solver {solver!r}")
         if derivatives not in ("sx", "compiled", "cached"):
             raise ValueError(f"unknown derivatives {derivatives!r}")
         self.N, self.interior, self.solver_name, self.middle = N, interior, solver, middle
+        #: the linear solver asked for (:data:`toptray.linear_solver.LINEAR_SOLVERS`) and the one
+        #: IPOPT uses, "ldl" or "mumps" (fatrop: None, it has its own)
+        self.linear_solver_request = linear_solver
+        ldl = resolve_linear_solver(linear_solver) if solver == "ipopt" else None
+        self.linear_solver = ("ldl" if ldl is not None else "mumps") if solver == "ipopt" else None
         self.blocks = stage_blocks(N, middle)
         K = self.K = len(self.blocks)
         t0 = time.perf_counter()
@@ -569,6 +576,13 @@ class TrayOCP:
             # of generating them again from the NLP: 0.35 s less per variant at N = 15, the same
             # iterates
             opts = {**opts, **{key: self.solver.get_function(name) for key, name in DERIVATIVES.items()}}
+            # the linear solver: toptray's LDLT for every variant (the quasi-Newton tries, the
+            # warm starts, the monotone try), MUMPS for the exact-Hessian try with the adaptive
+            # barrier ("newton", this solver): from the cold guess of the paper's experiment that
+            # try took 244 (N = 6) and 290 (N = 15) iterations with MUMPS and failed with the LDLT
+            # (1000-iteration cap, restoration failure), whatever its regularization
+            # (toptray.linear_solver)
+            opts.update(linear_solver_options(ldl))
         self._nlp, self._opts = nlp, opts
         self._warm_solver = self._robust_solver = None
         self._attempt_solvers = {"newton": self.solver}
@@ -840,19 +854,21 @@ def _compiled_stage_functions(step, stage_path, derivatives: str) -> dict | None
 
 
 def get_ocp(N: int, interior: int = 2, solver: str = "ipopt", options: tuple = (), derivatives: str = "sx",
-            middle: int = 1) -> TrayOCP:
+            middle: int = 1, linear_solver: str = "auto") -> TrayOCP:
     """The NLP for this shape, built once per process and reused across solves (``options``:
     extra solver options as a tuple of (key, value) pairs; ``derivatives``: "sx" CasADi's
     evaluation, "compiled" the stage functions as compiled C, compiled into the cache first if
     needed, "cached" those if the cache has them, else CasADi's, :data:`COMPILED_TRAY_FUNCTIONS`;
-    the same values either way, so the same plan; ``middle``: intervals between the phases).
-    The same NLP however the arguments are given (defaults left out or spelled out)."""
-    return _cached_ocp(N, interior, solver, tuple(options), derivatives, middle)
+    the same values either way, so the same plan; ``middle``: intervals between the phases;
+    ``linear_solver``: IPOPT's, :data:`toptray.linear_solver.LINEAR_SOLVERS`, by default
+    toptray's LDLᵀ where a C compiler builds it, see :func:`toptray.linear_solver.resolve`). The same NLP however the arguments are given
+    (defaults left out or spelled out)."""
+    return _cached_ocp(N, interior, solver, tuple(options), derivatives, middle, linear_solver)
 
 
 @functools.lru_cache(maxsize=16)
-def _cached_ocp(N, interior, solver, options, derivatives, middle) -> TrayOCP:
-    return TrayOCP(N, interior, solver, options, derivatives, middle)
+def _cached_ocp(N, interior, solver, options, derivatives, middle, linear_solver) -> TrayOCP:
+    return TrayOCP(N, interior, solver, options, derivatives, middle, linear_solver)
 
 
 get_ocp.cache_clear = _cached_ocp.cache_clear  # (forget every NLP built)

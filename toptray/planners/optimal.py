@@ -74,6 +74,7 @@ from ..check import check_samples, excess_ratios
 from ..compiled import CompileError
 from ..deadline import FORK_AVAILABLE, ForkedCall, usable_cores
 from ..errors import Infeasible, InvalidInput, SolverFailed
+from ..linear_solver import LINEAR_SOLVERS
 from ..model import Task
 from ..ocp import ACCEPTABLE_STATUS, ATTEMPTS, NX, MotionScales, get_ocp, split_middle
 from ..piecewise import JerkSegments
@@ -276,7 +277,8 @@ def _vertical_line(task, scurve_plan, ocp, solver):
     info = {
         "solver": solver, "return_status": "exact (vertical line)", "optimal": True, "converged": True, "iterations": 0,
         "rounds": [], "starts": 0, "n_variables": ocp.n_variables, "n_constraints": ocp.ng,
-        "mesh_intervals": ocp.K, "build_time": ocp.build_time, "derivatives": ocp.derivatives, "nlp_residuals": {},
+        "mesh_intervals": ocp.K, "build_time": ocp.build_time, "derivatives": ocp.derivatives,
+        "linear_solver": ocp.linear_solver, "nlp_residuals": {},
         "planning_margin": task.margin, "warm_start": "none", "warm_start_duration": None,
         "tilt": False, "roll": False, "max_roll_deg": 0.0, "middle": {"free": False},
         "note": "vertical line: tilting cannot help; the optimum is the exact level-tray S-curve",
@@ -460,6 +462,7 @@ def plan_optimal(
     speculate: bool = False,
     compile: bool | None = None,
     free_middle: bool = True,
+    linear_solver: str = "auto",
 ):
     """The time-optimal plan on the mesh of N intervals per phase (see the module docstring).
 
@@ -486,7 +489,12 @@ def plan_optimal(
     shorter plans on average, faster on 20 of 21 (the 0.2 m lines by up to 1.1 %, the paper's
     experiment by 0.10 %), for 125 % more iterations (the paper's experiment 26 + 83); the free
     problem solved from the analytic plans' warm start instead ends in worse local optima on long
-    lines (one free middle interval: the paper's experiment +0.39 %, 0.8 m at +28.6 deg +2.6 %)."""
+    lines (one free middle interval: the paper's experiment +0.39 %, 0.8 m at +28.6 deg +2.6 %).
+    ``linear_solver``: IPOPT's (:data:`toptray.linear_solver.LINEAR_SOLVERS`): "auto" (default)
+    toptray's LDLᵀ where the system's C compiler builds it (into the cache on first use, under a
+    second), else MUMPS; "ldl" or "mumps" (not with fatrop); ``info["linear_solver"]`` says
+    which. Not the same iterates bit for bit as MUMPS: the same plan on the paper's experiment,
+    different local optima either way on some tasks (see :mod:`toptray.linear_solver`)."""
     options.choice("solver", solver, ("ipopt", "fatrop"))
     options.choice("warm start", warm_start, ("paper", "scurve", "cold"))
     N, interior = options.integer("mesh size N", N, 2), options.integer("interior points", interior, 0)
@@ -497,11 +505,14 @@ def plan_optimal(
     steep_cold_start = options.flag("steep cold start", steep_cold_start)
     level_start, speculate = options.flag("level start", level_start), options.flag("speculate", speculate)
     free_middle = options.flag("free middle", free_middle)
+    options.choice("linear solver", linear_solver, LINEAR_SOLVERS)
+    if solver == "fatrop" and linear_solver != "auto":
+        raise InvalidInput(f"linear solver {linear_solver!r} is IPOPT's; fatrop has its own")
     derivatives = "cached" if compile is None else ("compiled" if options.flag("compile", compile) else "sx")
     t0 = time.monotonic()
     traj, info, slower = _plan_on_mesh(task, N, interior, solver, warm_start, tilt, roll, max_rounds, time_limit,
                                        iteration_budget, steep_cold_start, level_start, speculate, derivatives,
-                                       free_middle)
+                                       free_middle, linear_solver)
     for r in info["rounds"]:
         r["N"] = N
     time_left, iterations_left = time_limit - (time.monotonic() - t0), iteration_budget - info["iterations"]
@@ -510,7 +521,7 @@ def plan_optimal(
     try:
         fine_traj, fine, fine_slower = _plan_on_mesh(task, 2 * N, interior, solver, warm_start, tilt, roll, max_rounds,
                                                      time_left, iterations_left, steep_cold_start, level_start,
-                                                     speculate, derivatives, free_middle)
+                                                     speculate, derivatives, free_middle, linear_solver)
     except Infeasible:
         fine_traj, fine, fine_slower = None, None, True
     if fine is not None:
@@ -584,7 +595,8 @@ def _free_the_middle(task, ocp, roll, max_rounds, budget, best, unit, all_rounds
     if budget.spent:
         record["note"] = "not run: budget spent"
         return best, record, ocp
-    ocp_free = get_ocp(ocp.N, ocp.interior, ocp.solver_name, (), derivatives, FREE_MIDDLE_INTERVALS)
+    ocp_free = get_ocp(ocp.N, ocp.interior, ocp.solver_name, (), derivatives, FREE_MIDDLE_INTERVALS,
+                       ocp.linear_solver_request)
     w0 = split_middle(ocp, ocp_free, best[1].w)
     # the units of the scaled variables: the true-cruise optimum's peaks (FREE_MIDDLE_SCALES)
     h_ref, _, ramp_max = unit
@@ -610,15 +622,16 @@ def _free_the_middle(task, ocp, roll, max_rounds, budget, best, unit, all_rounds
 def _plan_on_mesh(task: Task, N: int, interior: int, solver: str, warm_start: str, tilt: bool, roll: bool,
                   max_rounds: int, time_limit: float, iteration_budget: int, steep_cold_start: bool = True,
                   level_start: bool = True, speculate: bool = False, derivatives: str = "cached",
-                  free_middle: bool = True):
+                  free_middle: bool = True, linear_solver: str = "auto"):
     """:func:`plan_optimal` on one mesh (its options checked there): (trajectory, info, slower
     than the analytic bar)."""
     budget = Budget(time_limit, iteration_budget)
     try:
         # (fatrop evaluates the SX NLP whatever is asked: one NLP per shape)
-        ocp = get_ocp(N, interior, solver, (), derivatives if solver == "ipopt" else "sx")
+        ocp = get_ocp(N, interior, solver, (), derivatives if solver == "ipopt" else "sx", 1, linear_solver)
     except CompileError as exc:
-        raise InvalidInput(f"compiling the tray-level NLP's stage functions needs a working C compiler: {exc}") from exc
+        raise InvalidInput(f"compiling the tray-level NLP's stage functions or its linear solver needs a working C "
+                           f"compiler: {exc}") from exc
     scurve_plan = plan_scurve(task)
     if task.horizontal_direction is None:
         return (*_vertical_line(task, scurve_plan, ocp, solver), False)
@@ -738,6 +751,7 @@ def _plan_on_mesh(task: Task, N: int, interior: int, solver: str, warm_start: st
         "mesh_intervals": ocp.K,
         "build_time": ocp.build_time,
         "derivatives": ocp.derivatives,
+        "linear_solver": ocp.linear_solver,
         "nlp_residuals": sol.residuals if sol is not None else {},
         "planning_margin": margin,
         "warm_start": warm_start if warm_start == "cold" else ref_name,

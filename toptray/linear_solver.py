@@ -1,0 +1,105 @@
+"""The linear solver behind IPOPT's tray-level solves: MUMPS, or toptray's own sparse LDLᵀ.
+
+Each IPOPT iteration factorizes the KKT matrix of the barrier problem,
+
+.. math::
+
+    K = \\begin{pmatrix} W + \\Sigma_x + \\delta_w I & J^T \\\\ J & -D_c \\end{pmatrix},
+
+(W the Lagrangian's Hessian or its limited-memory BFGS approximation, Sigma the barrier terms,
+J the constraint Jacobian, slacks included) and solves with it two to four times. On the
+tray-level NLP (N = 15: 445 variables, 1190 constraints, K of order about 1650 with about
+20000 nonzeros) MUMPS, the solver in CasADi's wheel, spends about 1.2 ms per factorization,
+most of it fixed costs of a general-purpose multifrontal code on a matrix this small: about
+two thirds of IPOPT's time (its timing statistics on the paper's experiment, 2026-12-24).
+
+``"ldl"`` is a small C library (``toptray/native/kkt_ldl.c``) behind IPOPT's Pardiso calling
+convention (IPOPT's ``linear_solver pardiso`` with ``pardisolib`` naming the library): a
+minimum-degree ordering computed once per KKT pattern and process, an up-looking LDLᵀ
+factorization without pivoting of K plus a static regularization of 1e-10 with the sign of
+each diagonal entry (the quasi-definite form, so that no pivot order is needed), tiny pivots
+replaced, the inertia from the signs of D (Sylvester's law), and iterative refinement of every
+solve against K itself. Its header states the algorithm. It is IPOPT's linear solver by default
+(``"auto"``): compiled with the system's C compiler (``$CC`` or ``cc``) into toptray's cache
+(:mod:`toptray.compiled`) on first use, in well under a second, and MUMPS where no compiler
+works; ``info["linear_solver"]`` says which.
+
+Measured (2026-12-24, this 2-core VM, compiled stage functions both ways): the paper's
+experiment with ``--true-cruise`` 37 ms of NLP instead of 61-66 ms with MUMPS, the same 23 + 3
+iterations and T* (to 1e-14 relative); the default plan 0.17-0.19 s instead of 0.26 s. On 68
+tasks (48 grid tasks: six lines, r = 3-10 mm, h = 0.15-0.3 m; 20 random) NLP time 35.0 -> 19.4 s
+(median ratio 0.60), 4 % more iterations, the same statuses, T* equal to 1e-6 on 58 tasks and
+on the others different local optima either way (-0.10 % to +1.8 %, mean +0.03 %), as any
+change of rounding gives (see ``docs/measurements.md``).
+"""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import tempfile
+from pathlib import Path
+
+from .compiled import CompileError, cache_dir, cpu_identity, library_name
+
+#: the linear solvers of :func:`toptray.ocp.get_ocp` (``"auto"``: ``"ldl"`` where the system's
+#: C compiler builds it, else ``"mumps"``; see :func:`resolve`)
+LINEAR_SOLVERS = ("auto", "mumps", "ldl")
+#: the C source of the LDLᵀ library
+SOURCE = Path(__file__).parent / "native" / "kkt_ldl.c"
+#: its compiler flags (a plain C file: -O2 compiles it in a fraction of a second)
+FLAGS = ("-O2", "-shared", "-fPIC")
+LIBS = ("-lm", "-lpthread")
+
+
+def library_path() -> Path:
+    """Where the compiled library is (or would be) in the cache: named by a hash of the source
+    and the flags (:func:`toptray.compiled.library_name`)."""
+    key = SOURCE.read_bytes() + " ".join(FLAGS + LIBS).encode()
+    return cache_dir() / library_name("kkt_ldl", key, cpu_identity())
+
+
+def ldl_library(build: bool) -> Path | None:
+    """The compiled LDLᵀ library: built into the cache first if it is missing and ``build``;
+    None if it is missing and not ``build``. Raises :class:`~toptray.compiled.CompileError`."""
+    lib = library_path()
+    if lib.exists() or not build:
+        return lib if lib.exists() else None
+    folder = cache_dir()
+    folder.mkdir(parents=True, exist_ok=True)
+    cc = os.environ.get("CC", "cc")
+    with tempfile.TemporaryDirectory(dir=folder) as tmp:
+        part = Path(tmp) / lib.name
+        try:
+            proc = subprocess.run([cc, *FLAGS, str(SOURCE), "-o", str(part), *LIBS], capture_output=True, text=True)
+        except OSError as exc:
+            raise CompileError(f"no C compiler {cc!r} ({exc})") from exc
+        if proc.returncode != 0:
+            raise CompileError(f"{cc} failed on {SOURCE.name}: {proc.stderr.strip()[:200]}")
+        os.replace(part, lib)  # atomic, as for the stage functions
+    return lib
+
+
+def ipopt_options(lib: Path | None) -> dict:
+    """IPOPT's options for the LDLᵀ library ``lib``; none (MUMPS, IPOPT's default) for None."""
+    if lib is None:
+        return {}
+    return {"ipopt.linear_solver": "pardiso", "ipopt.pardisolib": str(lib)}
+
+
+def resolve(linear_solver: str) -> Path | None:
+    """The library IPOPT uses for the choice ``linear_solver`` (:data:`LINEAR_SOLVERS`), None for
+    MUMPS: "ldl" builds it if need be (raises :class:`~toptray.compiled.CompileError` where it
+    cannot); "auto" too, but falls back to MUMPS where it cannot. So the linear solver, and with
+    it the plan, depends on whether the machine has a working C compiler, not on what the cache
+    holds."""
+    if linear_solver not in LINEAR_SOLVERS:
+        raise ValueError(f"unknown linear solver {linear_solver!r}")
+    if linear_solver == "mumps":
+        return None
+    if linear_solver == "ldl":
+        return ldl_library(build=True)
+    try:
+        return ldl_library(build=True)
+    except CompileError:
+        return None

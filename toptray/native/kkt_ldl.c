@@ -1,0 +1,357 @@
+/*
+ * kkt_ldl.c -- a sparse LDL^T factorization for IPOPT's KKT systems, behind the calling
+ * convention of IPOPT's Pardiso interface (linear_solver "pardiso", pardisolib this library).
+ * See toptray/linear_solver.py for why, how it is built and what was measured.
+ *
+ * IPOPT hands the symmetric KKT matrix K (its upper triangle, rows in CSR, 1-based) and asks
+ * for: phase 11 (analysis), 22 (numerical factorization and inertia), 33 (solves), -1 (free).
+ *
+ *   Analysis:  a minimum-degree ordering of K's pattern (rows denser than 10 sqrt(n) last; a
+ *              row without a positive diagonal entry only after one of its neighbours),
+ *              cached per pattern: every solve of one NLP has the same KKT pattern, so the
+ *              ordering is computed once per process and NLP; then the elimination tree and
+ *              the column counts of L (the up-looking algorithm of QDLDL, Stellato et al.).
+ *   Factor:    K + E = P^T L D L^T P without pivoting, E the static regularization
+ *              E_kk = sign_k STATIC_EPS, sign_k = +1 where K_kk > 0, else -1 (zero diagonal:
+ *              constraint rows), so that the saddle-point matrix factors as a quasi-definite
+ *              one; a pivot with |d_k| < DYNAMIC_EPS is replaced by sign_k DYNAMIC_DELTA.
+ *              The inertia reported to IPOPT (positive, negative eigenvalues) is the count of
+ *              the signs of D, that of K + E by Sylvester's law of inertia.
+ *   Solve:     x = (K + E)^-1 b, then iterative refinement against K itself,
+ *              x += (K + E)^-1 (b - K x), until |b - K x|_inf <= REFINE_TOL (|K x|_inf + |b|_inf),
+ *              or the residual stops halving, or REFINE_MAX steps.
+ * No perturbed pivots are reported (IPARM(14) = 0) and no refinement steps (IPARM(7) = 0):
+ * IPOPT checks the residuals of its own solves and regularizes the system where they fail.
+ * Not thread-safe across solves that share one handle (IPOPT's use); the ordering cache is
+ * guarded by a mutex.
+ */
+#include <math.h>
+#include <pthread.h>
+#include <stdint.h>
+#include <stdlib.h>
+#include <string.h>
+
+#define STATIC_EPS 1e-10
+#define DYNAMIC_EPS 1e-13
+#define DYNAMIC_DELTA 2e-7
+#define REFINE_MAX 8
+#define REFINE_TOL 1e-15
+#define CACHE_SIZE 32
+
+typedef struct {
+    int n, nnz;           /* order of K, entries of its upper triangle as given */
+    const int *ia, *ja;   /* K's pattern (IPOPT's arrays, 1-based) */
+    int *perm, *iperm;    /* perm[new] = old, iperm[old] = new */
+    int *Ap, *Ai, *map;   /* permuted upper triangle in CSC, diagonal first in each column;
+                             map[p] = slot of K's entry p */
+    double *Ax;
+    int *etree, *Lnz, *Lp, *Li;
+    double *Lx, *D, *Dinv;
+    signed char *sign, *mark;
+    int *iwork;           /* 3 n */
+    double *y, *r, *x;    /* n each */
+    int neg;              /* negative pivots of the last factorization */
+} Factor;
+
+static struct { uint64_t hash; int n; int *perm; } cache[CACHE_SIZE];
+static int cache_next = 0;
+static pthread_mutex_t cache_lock = PTHREAD_MUTEX_INITIALIZER;
+
+/* a hash of K's pattern and of which diagonal entries are positive (what the ordering uses) */
+static uint64_t pattern_hash(int n, const int *ia, const int *ja, const double *a) {
+    uint64_t h = 1469598103934665603ULL; /* FNV-1a */
+    for (int i = 0; i <= n; i++) { h ^= (uint64_t)(uint32_t)ia[i]; h *= 1099511628211ULL; }
+    for (int p = 0; p < ia[n] - 1; p++) {
+        uint32_t v = (uint32_t)ja[p] * 2u + (uint32_t)(a[p] > 0);
+        h ^= (uint64_t)v; h *= 1099511628211ULL;
+    }
+    return h;
+}
+
+/* Minimum-degree ordering of the graph of K's pattern, the elimination graph kept as bit sets
+ * (n^2 / 8 bytes); nodes of degree > 10 sqrt(n) (dense rows) are left out and ordered last.
+ * A node without a positive diagonal entry (a constraint row: its diagonal is 0 or -delta_c)
+ * is eligible only once a neighbour has been eliminated before it, so that its pivot is not
+ * the static regularization alone (-STATIC_EPS, whose inverse would multiply the rest of the
+ * factorization by 1e10) but the Schur complement -J H^-1 J^T of what was eliminated. */
+static int min_degree(int n, const int *ia, const int *ja, const double *a, int *perm) {
+    size_t W = ((size_t)n + 63) / 64;
+    uint64_t *adj = calloc((size_t)n * W, sizeof(uint64_t));
+    int *deg = calloc(n, sizeof(int));
+    char *gone = calloc(n, 1), *dense = calloc(n, 1), *eligible = calloc(n, 1);
+    if (!adj || !deg || !gone || !dense || !eligible) {
+        free(adj); free(deg); free(gone); free(dense); free(eligible);
+        return -1;
+    }
+    for (int i = 0; i < n; i++)
+        for (int p = ia[i] - 1; p < ia[i + 1] - 1; p++)
+            if (ja[p] - 1 == i && a[p] > 0) eligible[i] = 1;
+    for (int i = 0; i < n; i++)
+        for (int p = ia[i] - 1; p < ia[i + 1] - 1; p++) {
+            int j = ja[p] - 1;
+            if (j != i) { deg[i]++; deg[j]++; }
+        }
+    int limit = (int)(10.0 * sqrt((double)n));
+    if (limit < 16) limit = 16;
+    for (int i = 0; i < n; i++) dense[i] = deg[i] > limit;
+    for (int i = 0; i < n; i++)
+        for (int p = ia[i] - 1; p < ia[i + 1] - 1; p++) {
+            int j = ja[p] - 1;
+            if (j == i || dense[i] || dense[j]) continue;
+            adj[(size_t)i * W + j / 64] |= 1ULL << (j % 64);
+            adj[(size_t)j * W + i / 64] |= 1ULL << (i % 64);
+        }
+    for (int i = 0; i < n; i++) {
+        int d = 0;
+        for (size_t w = 0; w < W; w++) d += __builtin_popcountll(adj[(size_t)i * W + w]);
+        deg[i] = d;
+    }
+    int k = 0;
+    for (;;) {
+        int best = -1, bd = 1 << 30;
+        for (int i = 0; i < n; i++)
+            if (!gone[i] && !dense[i] && eligible[i] && deg[i] < bd) { bd = deg[i]; best = i; }
+        if (best < 0) /* only nodes without an eliminated neighbour left: any of them */
+            for (int i = 0; i < n; i++)
+                if (!gone[i] && !dense[i] && deg[i] < bd) { bd = deg[i]; best = i; }
+        if (best < 0) break;
+        perm[k++] = best;
+        gone[best] = 1;
+        const uint64_t *ab = adj + (size_t)best * W;
+        for (size_t w = 0; w < W; w++) {
+            uint64_t bits = ab[w];
+            while (bits) {
+                int j = (int)(w * 64) + __builtin_ctzll(bits);
+                bits &= bits - 1;
+                uint64_t *aj = adj + (size_t)j * W;
+                int d = 0;
+                eligible[j] = 1;
+                for (size_t v = 0; v < W; v++) aj[v] |= ab[v]; /* j's neighbours gain best's */
+                aj[j / 64] &= ~(1ULL << (j % 64));
+                aj[best / 64] &= ~(1ULL << (best % 64));
+                for (size_t v = 0; v < W; v++) d += __builtin_popcountll(aj[v]);
+                deg[j] = d;
+            }
+        }
+    }
+    for (int i = 0; i < n; i++)
+        if (dense[i]) perm[k++] = i;
+    free(adj); free(deg); free(gone); free(dense); free(eligible);
+    return 0;
+}
+
+static int ordering(int n, const int *ia, const int *ja, const double *a, int *perm) {
+    uint64_t h = pattern_hash(n, ia, ja, a);
+    int found = 0;
+    pthread_mutex_lock(&cache_lock);
+    for (int c = 0; c < CACHE_SIZE; c++)
+        if (cache[c].perm && cache[c].n == n && cache[c].hash == h) {
+            memcpy(perm, cache[c].perm, (size_t)n * sizeof(int));
+            found = 1;
+            break;
+        }
+    pthread_mutex_unlock(&cache_lock);
+    if (found) return 0;
+    if (min_degree(n, ia, ja, a, perm) != 0) return -1;
+    int *copy = malloc((size_t)n * sizeof(int));
+    if (!copy) return 0;
+    memcpy(copy, perm, (size_t)n * sizeof(int));
+    pthread_mutex_lock(&cache_lock);
+    free(cache[cache_next].perm);
+    cache[cache_next].perm = copy; cache[cache_next].n = n; cache[cache_next].hash = h;
+    cache_next = (cache_next + 1) % CACHE_SIZE;
+    pthread_mutex_unlock(&cache_lock);
+    return 0;
+}
+
+static void factor_free(Factor *f) {
+    if (!f) return;
+    free(f->perm); free(f->iperm); free(f->Ap); free(f->Ai); free(f->map); free(f->Ax);
+    free(f->etree); free(f->Lnz); free(f->Lp); free(f->Li); free(f->Lx); free(f->D); free(f->Dinv);
+    free(f->sign); free(f->mark); free(f->iwork); free(f->y); free(f->r); free(f->x);
+    free(f);
+}
+
+static Factor *analyse(int n, const int *ia, const int *ja, const double *a) {
+    Factor *f = calloc(1, sizeof(Factor));
+    if (!f) return NULL;
+    f->n = n; f->nnz = ia[n] - 1; f->ia = ia; f->ja = ja;
+    f->perm = malloc((size_t)n * sizeof(int)); f->iperm = malloc((size_t)n * sizeof(int));
+    f->Ap = calloc((size_t)n + 1, sizeof(int)); f->map = malloc((size_t)(f->nnz + 1) * sizeof(int));
+    f->etree = malloc((size_t)n * sizeof(int)); f->Lnz = calloc(n, sizeof(int));
+    f->Lp = malloc(((size_t)n + 1) * sizeof(int)); f->iwork = malloc(3 * (size_t)n * sizeof(int));
+    f->D = malloc((size_t)n * sizeof(double)); f->Dinv = malloc((size_t)n * sizeof(double));
+    f->sign = malloc(n); f->mark = calloc(n, 1);
+    f->y = calloc(n, sizeof(double)); f->r = malloc((size_t)n * sizeof(double)); f->x = malloc((size_t)n * sizeof(double));
+    if (!f->perm || !f->iperm || !f->Ap || !f->map || !f->etree || !f->Lnz || !f->Lp || !f->iwork || !f->D
+        || !f->Dinv || !f->sign || !f->mark || !f->y || !f->r || !f->x || ordering(n, ia, ja, a, f->perm) != 0) {
+        factor_free(f);
+        return NULL;
+    }
+    for (int i = 0; i < n; i++) f->iperm[f->perm[i]] = i;
+    /* the permuted upper triangle: a diagonal slot in every column, then K's off-diagonal entries */
+    int *count = f->iwork;
+    for (int i = 0; i < n; i++) count[i] = 1;
+    for (int i = 0; i < n; i++)
+        for (int p = ia[i] - 1; p < ia[i + 1] - 1; p++) {
+            int j = ja[p] - 1, a = f->iperm[i], b = f->iperm[j];
+            if (j != i) count[a > b ? a : b]++;
+        }
+    for (int i = 0; i < n; i++) f->Ap[i + 1] = f->Ap[i] + count[i];
+    f->Ai = malloc((size_t)f->Ap[n] * sizeof(int)); f->Ax = calloc((size_t)f->Ap[n], sizeof(double));
+    if (!f->Ai || !f->Ax) { factor_free(f); return NULL; }
+    int *next = f->iwork;
+    for (int i = 0; i < n; i++) { f->Ai[f->Ap[i]] = i; next[i] = f->Ap[i] + 1; }
+    for (int i = 0; i < n; i++)
+        for (int p = ia[i] - 1; p < ia[i + 1] - 1; p++) {
+            int j = ja[p] - 1, a = f->iperm[i], b = f->iperm[j];
+            if (j == i) { f->map[p] = f->Ap[a]; continue; }
+            int col = a > b ? a : b;
+            f->Ai[next[col]] = a > b ? b : a;
+            f->map[p] = next[col]++;
+        }
+    /* elimination tree and the number of entries in each column of L */
+    int *work = f->iwork;
+    for (int i = 0; i < n; i++) { work[i] = -1; f->etree[i] = -1; }
+    for (int j = 0; j < n; j++) {
+        work[j] = j;
+        for (int p = f->Ap[j]; p < f->Ap[j + 1]; p++)
+            for (int i = f->Ai[p]; work[i] != j; i = f->etree[i]) {
+                if (f->etree[i] == -1) f->etree[i] = j;
+                f->Lnz[i]++;
+                work[i] = j;
+            }
+    }
+    f->Lp[0] = 0;
+    for (int i = 0; i < n; i++) f->Lp[i + 1] = f->Lp[i] + f->Lnz[i];
+    f->Li = malloc(((size_t)f->Lp[n] + 1) * sizeof(int)); f->Lx = malloc(((size_t)f->Lp[n] + 1) * sizeof(double));
+    if (!f->Li || !f->Lx) { factor_free(f); return NULL; }
+    return f;
+}
+
+/* K + E = P^T L D L^T P; returns 0, or -1 on a non-finite value */
+static int factorize(Factor *f, const double *a) {
+    int n = f->n;
+    memset(f->Ax, 0, (size_t)f->Ap[n] * sizeof(double));
+    for (int p = 0; p < f->nnz; p++) f->Ax[f->map[p]] += a[p];
+    for (int k = 0; k < n; k++) {
+        double d = f->Ax[f->Ap[k]];
+        f->sign[k] = d > 0 ? 1 : -1;
+        f->Ax[f->Ap[k]] = d + f->sign[k] * STATIC_EPS;
+    }
+    int *pattern = f->iwork, *path = f->iwork + n, *fill = f->iwork + 2 * n;
+    double *y = f->y;
+    for (int i = 0; i < n; i++) fill[i] = f->Lp[i];
+    f->neg = 0;
+    for (int k = 0; k < n; k++) {
+        /* row k of L: the nonzero pattern by walks up the elimination tree, then the values */
+        int m = 0;
+        double d = 0.0;
+        for (int p = f->Ap[k]; p < f->Ap[k + 1]; p++) {
+            int i = f->Ai[p];
+            if (i == k) { d = f->Ax[p]; continue; }
+            y[i] = f->Ax[p];
+            if (f->mark[i]) continue;
+            int len = 0;
+            for (; i != -1 && i < k && !f->mark[i]; i = f->etree[i]) { f->mark[i] = 1; path[len++] = i; }
+            while (len) pattern[m++] = path[--len];
+        }
+        for (int q = m - 1; q >= 0; q--) {
+            int c = pattern[q], t = fill[c];
+            double yc = y[c];
+            for (int p = f->Lp[c]; p < t; p++) y[f->Li[p]] -= f->Lx[p] * yc;
+            f->Li[t] = k;
+            f->Lx[t] = yc * f->Dinv[c];
+            d -= yc * f->Lx[t];
+            fill[c]++;
+            y[c] = 0.0;
+            f->mark[c] = 0;
+        }
+        if (!isfinite(d)) return -1;
+        if (fabs(d) < DYNAMIC_EPS) d = f->sign[k] * DYNAMIC_DELTA;
+        f->D[k] = d;
+        f->Dinv[k] = 1.0 / d;
+        if (d < 0) f->neg++;
+    }
+    return 0;
+}
+
+/* x := (L D L^T)^-1 x, in the permuted order */
+static void ldl_solve(const Factor *f, double *x) {
+    int n = f->n;
+    for (int i = 0; i < n; i++) {
+        double xi = x[i];
+        for (int p = f->Lp[i]; p < f->Lp[i + 1]; p++) x[f->Li[p]] -= f->Lx[p] * xi;
+    }
+    for (int i = 0; i < n; i++) x[i] *= f->Dinv[i];
+    for (int i = n - 1; i >= 0; i--) {
+        double s = x[i];
+        for (int p = f->Lp[i]; p < f->Lp[i + 1]; p++) s -= f->Lx[p] * x[f->Li[p]];
+        x[i] = s;
+    }
+}
+
+/* b := K^-1 b, refined against K (see the header) */
+static void solve(Factor *f, const double *a, double *b) {
+    int n = f->n;
+    double *x = f->x, *r = f->r, *t = f->y, bnorm = 0.0, previous = INFINITY;
+    for (int i = 0; i < n; i++) { t[f->iperm[i]] = b[i]; bnorm = fmax(bnorm, fabs(b[i])); }
+    ldl_solve(f, t);
+    for (int i = 0; i < n; i++) x[i] = t[f->iperm[i]];
+    for (int step = 0; step < REFINE_MAX; step++) {
+        double kx = 0.0, rnorm = 0.0;
+        for (int i = 0; i < n; i++) r[i] = 0.0;
+        for (int i = 0; i < n; i++)
+            for (int p = f->ia[i] - 1; p < f->ia[i + 1] - 1; p++) {
+                int j = f->ja[p] - 1;
+                r[i] += a[p] * x[j];
+                if (j != i) r[j] += a[p] * x[i];
+            }
+        for (int i = 0; i < n; i++) { kx = fmax(kx, fabs(r[i])); r[i] = b[i] - r[i]; rnorm = fmax(rnorm, fabs(r[i])); }
+        if (rnorm <= REFINE_TOL * (kx + bnorm) || rnorm > 0.5 * previous) break;
+        previous = rnorm;
+        for (int i = 0; i < n; i++) t[f->iperm[i]] = r[i];
+        ldl_solve(f, t);
+        for (int i = 0; i < n; i++) x[i] += t[f->iperm[i]];
+    }
+    for (int i = 0; i < n; i++) { b[i] = x[i]; t[i] = 0.0; }
+}
+
+/* ---- the Pardiso calling convention as IPOPT's interface uses it ---- */
+
+void pardiso_ipopt_newinterface(void) {}
+
+void pardisoinit(void *pt, const int *mtype, const int *solver, int *iparm, double *dparm, int *error) {
+    (void)mtype; (void)solver; (void)dparm;
+    memset(pt, 0, 64 * sizeof(void *));
+    memset(iparm, 0, 64 * sizeof(int));
+    *error = 0;
+}
+
+void pardiso(void *pt, const int *maxfct, const int *mnum, const int *mtype, const int *phase, const int *n,
+             const double *a, const int *ia, const int *ja, const int *perm, const int *nrhs, int *iparm,
+             const int *msglvl, double *b, double *x, int *error, double *dparm) {
+    (void)maxfct; (void)mnum; (void)mtype; (void)perm; (void)msglvl; (void)x; (void)dparm;
+    Factor **handle = (Factor **)pt;
+    int ph = *phase;
+    *error = 0;
+    if (ph == -1) { factor_free(*handle); *handle = NULL; return; }
+    if (ph == 11 || ph == 12 || ph == 13) {
+        factor_free(*handle);
+        *handle = analyse(*n, ia, ja, a);
+        if (!*handle) { *error = -2; return; } /* Pardiso's "not enough memory" */
+    }
+    Factor *f = *handle;
+    if (!f) { *error = -1; return; }
+    f->ia = ia; f->ja = ja;
+    if (ph == 12 || ph == 13 || ph == 22 || ph == 23) {
+        if (factorize(f, a) != 0) { *error = -4; return; } /* IPOPT: singular, regularize */
+        iparm[13] = 0;
+        iparm[21] = f->n - f->neg;
+        iparm[22] = f->neg;
+    }
+    if (ph == 13 || ph == 23 || ph == 33) {
+        for (int k = 0; k < *nrhs; k++) solve(f, a, b + (size_t)k * f->n);
+        iparm[6] = 0;
+    }
+}
