@@ -4,7 +4,9 @@
 
 1. Solve time of the paper's experiment (0.5 m at +22.5 deg, r = 8 mm): IPOPT warm-started from
    the paper plan, with CasADi's evaluation of the NLP and with its stage functions compiled
-   (``compile=True``; the same iterates; skipped without a C compiler), each as the default
+   (``compile=True``; the same iterates; skipped without a C compiler), with IPOPT's default
+   linear solver (toptray's LDLT where a C compiler builds it, :mod:`toptray.linear_solver`)
+   and, compiled, with MUMPS (``linear_solver="mumps"``), each as the default
    plan (the true-cruise optimum re-solved with the middle free) and with the middle kept a
    true cruise (``free_middle=False``, ``--true-cruise``), IPOPT cold, fatrop warm; medians
    over repeats (the variants' plans made in turn), ratio against the cold IPOPT solve measured
@@ -44,8 +46,11 @@ def main(argv=None) -> int:
             ("  true cruise", dict(compile=False, free_middle=False))]
     try:
         for middle in (1, FREE_MIDDLE_INTERVALS):  # compiled into the cache once (about 2.5 s), not timed
-            get_ocp(15, 2, "ipopt", (), "compiled", middle)
-        rows += [("ipopt warm, compiled", dict(compile=True)), ("  true cruise", dict(compile=True, free_middle=False))]
+            for linear_solver in ("auto", "mumps"):
+                get_ocp(15, 2, "ipopt", (), "compiled", middle, linear_solver)
+        rows += [("ipopt warm, compiled", dict(compile=True)), ("  true cruise", dict(compile=True, free_middle=False)),
+                 ("  compiled, MUMPS", dict(compile=True, linear_solver="mumps")),
+                 ("  true cruise, MUMPS", dict(compile=True, free_middle=False, linear_solver="mumps"))]
     except CompileError as exc:
         print(f"(no compiled rows: {exc})")
     rows.append(("fatrop warm (paper)", dict(solver="fatrop", compile=False)))
@@ -64,7 +69,8 @@ def main(argv=None) -> int:
         its = res.info["iterations"]
         middle = "free" if res.info.get("middle", {}).get("free") else "true cruise"
         print(f"   {name:22s} {t_nlp:8.3f} {t_tot:8.3f} {t_nlp / cold:8.2f} {its:6d} {1e3 * t_nlp / max(its, 1):6.1f} "
-              f"{res.info['n_variables']:5d}  {res.duration:.5f} {res.status.value} (middle: {middle})")
+              f"{res.info['n_variables']:5d}  {res.duration:.5f} {res.status.value} (middle: {middle}; "
+              f"linear solver: {res.info.get('linear_solver') or 'its own'})")
     print("   (ms/it: the NLP time over all solves divided by their iterations, fixed costs per solve included;\n"
           "    the 50 ms target at this cost would need at most 50 / (ms/it) iterations in all)")
     print(f"   machine probe {probe_before:.2f} ms before, {probe_after:.2f} ms after these plans "

@@ -11,7 +11,7 @@ J the constraint Jacobian, slacks included) and solves with it two to four times
 tray-level NLP (N = 15: 445 variables, 1190 constraints, K of order about 1650 with about
 20000 nonzeros) MUMPS, the solver in CasADi's wheel, spends about 1.2 ms per factorization,
 most of it fixed costs of a general-purpose multifrontal code on a matrix this small: about
-two thirds of IPOPT's time (its timing statistics on the paper's experiment, 2026-12-24).
+two thirds of IPOPT's time (its timing statistics on the paper's experiment, 2026-12-23).
 
 ``"ldl"`` is a small C library (``toptray/native/kkt_ldl.c``) behind IPOPT's Pardiso calling
 convention (IPOPT's ``linear_solver pardiso`` with ``pardisolib`` naming the library): a
@@ -24,13 +24,19 @@ solve against K itself. Its header states the algorithm. It is IPOPT's linear so
 (:mod:`toptray.compiled`) on first use, in well under a second, and MUMPS where no compiler
 works; ``info["linear_solver"]`` says which.
 
-Measured (2026-12-24, this 2-core VM, compiled stage functions both ways): the paper's
-experiment with ``--true-cruise`` 37 ms of NLP instead of 61-66 ms with MUMPS, the same 23 + 3
-iterations and T* (to 1e-14 relative); the default plan 0.17-0.19 s instead of 0.26 s. On 68
-tasks (48 grid tasks: six lines, r = 3-10 mm, h = 0.15-0.3 m; 20 random) NLP time 35.0 -> 19.4 s
-(median ratio 0.60), 4 % more iterations, the same statuses, T* equal to 1e-6 on 58 tasks and
-on the others different local optima either way (-0.10 % to +1.8 %, mean +0.03 %), as any
-change of rounding gives (see ``docs/measurements.md``).
+Measured (2026-12-23, this 2-core VM, compiled stage functions both ways): the paper's
+experiment with ``--true-cruise`` 36-38 ms of NLP instead of 61-66 ms with MUMPS (49 instead
+of 72 ms with CasADi's evaluation), the same 23 + 3 iterations and T* (to 1e-14 relative); the
+default plan 0.14 s instead of 0.26 s. On 68 tasks (48 grid tasks: six lines, r = 3-10 mm,
+h = 0.15-0.3 m; 20 random) NLP time 35.0 -> 21.6 s (median ratio 0.66), 7 % more iterations,
+the same statuses, T* equal to 1e-6 on 61 tasks and on the 7 others different local optima
+(-0.02 % to +0.28 %, mean +0.004 % over all 68), as any change of rounding gives. The
+exact-Hessian try with the adaptive barrier (IPOPT's "newton" try of a start, the third) keeps
+MUMPS: from the cold guess of the paper's experiment it failed with the LDLᵀ (N = 6: the
+1000-iteration cap; N = 15: restoration failed) where MUMPS took 244 and 290 iterations; a
+static regularization of 1e-8 or 1e-12 failed on both, 1e-14 on N = 6 (N = 15: 178
+iterations), and so did reporting tiny pivots to IPOPT as a singular matrix; the monotone
+exact-Hessian try took the same 59 and 100 iterations with both.
 """
 
 from __future__ import annotations
