@@ -186,3 +186,19 @@ def test_without_a_compiler_auto_is_mumps_and_ldl_exit_2(tmp_path, monkeypatch, 
         assert code == 2 and out == "" and "no-such-compiler" in err and err.count("\n") == 1
     finally:
         get_ocp.cache_clear()
+
+
+def test_a_library_in_the_cache_that_does_not_load_is_built_again(tmp_path, monkeypatch):
+    """A truncated file under the library's name (a crashed copy, another machine's build) is
+    not handed to IPOPT, which would reject every solve: it is built again, and then loads."""
+    from toptray import linear_solver
+
+    monkeypatch.setenv("TOPTRAY_CACHE", str(tmp_path))
+    path = linear_solver.library_path()
+    path.write_bytes(b"\x7fELF truncated")
+    assert linear_solver.ldl_library(build=False) is None
+    try:
+        built = linear_solver.ldl_library(build=True)
+    except CompileError as exc:
+        pytest.skip(f"no C compiler: {exc}")
+    assert built == path and ctypes.CDLL(str(built)).pardiso

@@ -259,7 +259,8 @@ def _summary(task: Task, result, baselines, n_samples: int) -> str:
         i = result.info
         lines.append(
             f"  solver    {i['solver']} {i['return_status']}, {i['iterations']} iterations, {i['n_variables']} variables, "
-            f"{len(i['rounds'])} solve(s); planned with margin {i['planning_margin']:.2e}"
+            f"{len(i['rounds'])} solve(s)" + (f", linear solver {i['linear_solver']}" if i.get("linear_solver") else "")
+            + f"; planned with margin {i['planning_margin']:.2e}"
         )
         mid = i.get("middle")
         if mid and "true_cruise_duration" in mid:

@@ -41,6 +41,7 @@ exact-Hessian try took the same 59 and 100 iterations with both.
 
 from __future__ import annotations
 
+import ctypes
 import os
 import subprocess
 import tempfile
@@ -65,12 +66,26 @@ def library_path() -> Path:
     return cache_dir() / library_name("kkt_ldl", key, cpu_identity())
 
 
+def _loads(lib: Path) -> bool:
+    """Whether ``lib`` loads and has the entry points IPOPT looks up (a file in the cache that
+    does not, say one another machine's compiler wrote, is built again: IPOPT would otherwise
+    reject every solve)."""
+    try:
+        so = ctypes.CDLL(str(lib))
+        return all(hasattr(so, name) for name in ("pardisoinit", "pardiso", "pardiso_ipopt_newinterface"))
+    except OSError:
+        return False
+
+
 def ldl_library(build: bool) -> Path | None:
-    """The compiled LDLᵀ library: built into the cache first if it is missing and ``build``;
-    None if it is missing and not ``build``. Raises :class:`~toptray.compiled.CompileError`."""
+    """The compiled LDLᵀ library: built into the cache first if it is missing (or does not
+    load) and ``build``; None if it is missing and not ``build``. Raises
+    :class:`~toptray.compiled.CompileError`."""
     lib = library_path()
-    if lib.exists() or not build:
-        return lib if lib.exists() else None
+    if lib.exists() and _loads(lib):
+        return lib
+    if not build:
+        return None
     folder = cache_dir()
     folder.mkdir(parents=True, exist_ok=True)
     cc = os.environ.get("CC", "cc")
@@ -82,6 +97,8 @@ def ldl_library(build: bool) -> Path | None:
             raise CompileError(f"no C compiler {cc!r} ({exc})") from exc
         if proc.returncode != 0:
             raise CompileError(f"{cc} failed on {SOURCE.name}: {proc.stderr.strip()[:200]}")
+        if not _loads(part):
+            raise CompileError(f"{cc} built {SOURCE.name}, but the library does not load")
         os.replace(part, lib)  # atomic, as for the stage functions
     return lib
 
