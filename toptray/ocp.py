@@ -861,8 +861,8 @@ def get_ocp(N: int, interior: int = 2, solver: str = "ipopt", options: tuple = (
     needed, "cached" those if the cache has them, else CasADi's, :data:`COMPILED_TRAY_FUNCTIONS`;
     the same values either way, so the same plan; ``middle``: intervals between the phases;
     ``linear_solver``: IPOPT's, :data:`toptray.linear_solver.LINEAR_SOLVERS`, by default
-    toptray's LDLᵀ where a C compiler builds it, see :func:`toptray.linear_solver.resolve`). The same NLP however the arguments are given
-    (defaults left out or spelled out)."""
+    toptray's LDLᵀ where a C compiler builds it, see :func:`toptray.linear_solver.resolve`).
+    The same NLP however the arguments are given (defaults left out or spelled out)."""
     return _cached_ocp(N, interior, solver, tuple(options), derivatives, middle, linear_solver)
 
 
