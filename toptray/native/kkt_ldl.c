@@ -106,15 +106,35 @@ static int min_degree(int n, const int *ia, const int *ja, const double *a, int 
         for (size_t w = 0; w < W; w++) d += __builtin_popcountll(adj[(size_t)i * W + w]);
         deg[i] = d;
     }
-    int k = 0;
+    /* the candidates (not eliminated, not dense, eligible) by degree: a bit set per degree, so
+     * that the next pivot, of least degree and of these the lowest index, is found without a
+     * scan of all nodes (which took most of the ordering's time: 5-8 ms at n = 2500) */
+    uint64_t *bucket = calloc(((size_t)n + 1) * W, sizeof(uint64_t));
+    int *count = calloc((size_t)n + 1, sizeof(int));
+    if (!bucket || !count) {
+        free(adj); free(deg); free(gone); free(dense); free(eligible); free(bucket); free(count);
+        return -1;
+    }
+#define BUCKET_IN(i) (bucket[(size_t)deg[i] * W + (i) / 64] |= 1ULL << ((i) % 64), count[deg[i]]++)
+#define BUCKET_OUT(i) (bucket[(size_t)deg[i] * W + (i) / 64] &= ~(1ULL << ((i) % 64)), count[deg[i]]--)
+    for (int i = 0; i < n; i++)
+        if (!dense[i] && eligible[i]) BUCKET_IN(i);
+    int k = 0, least = 0;
     for (;;) {
-        int best = -1, bd = 1 << 30;
-        for (int i = 0; i < n; i++)
-            if (!gone[i] && !dense[i] && eligible[i] && deg[i] < bd) { bd = deg[i]; best = i; }
-        if (best < 0) /* only nodes without an eliminated neighbour left: any of them */
+        int best = -1;
+        while (least <= n && count[least] == 0) least++;
+        if (least <= n) {
+            const uint64_t *bk = bucket + (size_t)least * W;
+            for (size_t w = 0; w < W; w++)
+                if (bk[w]) { best = (int)(w * 64) + __builtin_ctzll(bk[w]); break; }
+        } else { /* only nodes without an eliminated neighbour left: any of them */
+            int bd = 1 << 30;
             for (int i = 0; i < n; i++)
                 if (!gone[i] && !dense[i] && deg[i] < bd) { bd = deg[i]; best = i; }
+            if (best >= 0) { eligible[best] = 1; BUCKET_IN(best); }
+        }
         if (best < 0) break;
+        BUCKET_OUT(best);
         perm[k++] = best;
         gone[best] = 1;
         const uint64_t *ab = adj + (size_t)best * W;
@@ -125,15 +145,21 @@ static int min_degree(int n, const int *ia, const int *ja, const double *a, int 
                 bits &= bits - 1;
                 uint64_t *aj = adj + (size_t)j * W;
                 int d = 0;
+                if (eligible[j]) BUCKET_OUT(j);
                 eligible[j] = 1;
                 for (size_t v = 0; v < W; v++) aj[v] |= ab[v]; /* j's neighbours gain best's */
                 aj[j / 64] &= ~(1ULL << (j % 64));
                 aj[best / 64] &= ~(1ULL << (best % 64));
                 for (size_t v = 0; v < W; v++) d += __builtin_popcountll(aj[v]);
                 deg[j] = d;
+                BUCKET_IN(j);
+                if (d < least) least = d;
             }
         }
     }
+#undef BUCKET_IN
+#undef BUCKET_OUT
+    free(bucket); free(count);
     for (int i = 0; i < n; i++)
         if (dense[i]) perm[k++] = i;
     free(adj); free(deg); free(gone); free(dense); free(eligible);
