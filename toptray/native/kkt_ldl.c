@@ -22,6 +22,11 @@
  *              or the residual stops halving, or REFINE_MAX steps.
  * No perturbed pivots are reported (IPARM(14) = 0) and no refinement steps (IPARM(7) = 0):
  * IPOPT checks the residuals of its own solves and regularizes the system where they fail.
+ * Limitation: without pivoting, a factorization of K with an indefinite Hessian block can grow
+ * without bound, and refinement cannot repair it; toptray therefore uses this library for
+ * IPOPT's limited-memory BFGS tries (positive definite), its warm starts and its monotone try,
+ * and MUMPS for the exact-Hessian try with the adaptive barrier and for the robot NLP (see
+ * docs/measurements.md). A remedy would be 2x2 (Bunch-Kaufman) pivots.
  * Not thread-safe across solves that share one handle (IPOPT's use); the ordering cache is
  * guarded by a mutex.
  */
