@@ -165,11 +165,11 @@ def stage_library(names: list[str], key: bytes, derivatives: str, build) -> dict
     return None if found is None else dict(zip(names, found))
 
 
-def _start(cc: str, flags: list, src: Path, out: Path) -> subprocess.Popen:
-    """The compiler process building ``out`` from ``src``; :class:`CompileError` if ``cc``
-    cannot be started."""
+def _start(cc: str, flags: list, src: Path, out: Path, libs: tuple = ()) -> subprocess.Popen:
+    """The compiler process building ``out`` from ``src`` (linked with ``libs``, e.g. "-lm");
+    :class:`CompileError` if ``cc`` cannot be started."""
     try:
-        return subprocess.Popen([cc, *flags, str(src), "-o", str(out)], stdout=subprocess.DEVNULL,
+        return subprocess.Popen([cc, *flags, str(src), "-o", str(out), *libs], stdout=subprocess.DEVNULL,
                                 stderr=subprocess.PIPE, text=True)
     except OSError as exc:
         raise CompileError(f"no C compiler {cc!r} ({exc})") from exc

@@ -43,11 +43,10 @@ from __future__ import annotations
 
 import ctypes
 import os
-import subprocess
 import tempfile
 from pathlib import Path
 
-from .compiled import CompileError, cache_dir, cpu_identity, library_name
+from .compiled import CompileError, _start, cache_dir, cpu_identity, library_name
 
 #: the linear solvers of :func:`toptray.ocp.get_ocp` (``"auto"``: ``"ldl"`` where the system's
 #: C compiler builds it, else ``"mumps"``; see :func:`resolve`)
@@ -91,12 +90,10 @@ def ldl_library(build: bool) -> Path | None:
     cc = os.environ.get("CC", "cc")
     with tempfile.TemporaryDirectory(dir=folder) as tmp:
         part = Path(tmp) / lib.name
-        try:
-            proc = subprocess.run([cc, *FLAGS, str(SOURCE), "-o", str(part), *LIBS], capture_output=True, text=True)
-        except OSError as exc:
-            raise CompileError(f"no C compiler {cc!r} ({exc})") from exc
+        proc = _start(cc, list(FLAGS), SOURCE, part, LIBS)
+        _, err = proc.communicate()
         if proc.returncode != 0:
-            raise CompileError(f"{cc} failed on {SOURCE.name}: {proc.stderr.strip()[:200]}")
+            raise CompileError(f"{cc} failed on {SOURCE.name}: {err.strip()[:200]}")
         if not _loads(part):
             raise CompileError(f"{cc} built {SOURCE.name}, but the library does not load")
         os.replace(part, lib)  # atomic, as for the stage functions
@@ -120,9 +117,9 @@ def resolve(linear_solver: str) -> Path | None:
         raise ValueError(f"unknown linear solver {linear_solver!r}")
     if linear_solver == "mumps":
         return None
-    if linear_solver == "ldl":
-        return ldl_library(build=True)
     try:
         return ldl_library(build=True)
     except CompileError:
+        if linear_solver == "ldl":
+            raise
         return None
