@@ -9,8 +9,10 @@
  *   Analysis:  a minimum-degree ordering of K's pattern (rows denser than 10 sqrt(n) last; a
  *              row without a positive diagonal entry only after one of its neighbours),
  *              cached per pattern: every solve of one NLP has the same KKT pattern, so the
- *              ordering is computed once per process and NLP; then the elimination tree and
- *              the column counts of L (the up-looking algorithm of QDLDL, Stellato et al.).
+ *              ordering is computed once per process and NLP; then the elimination tree, the
+ *              column counts of L and the pattern of every row of L (the up-looking algorithm
+ *              of QDLDL, Stellato et al., its symbolic part done once here, not in every
+ *              factorization).
  *   Factor:    K + E = P^T L D L^T P without pivoting, E the static regularization
  *              E_kk = sign_k STATIC_EPS, sign_k = +1 where K_kk > 0, else -1 (zero diagonal:
  *              constraint rows), so that the saddle-point matrix factors as a quasi-definite
@@ -50,7 +52,9 @@ typedef struct {
     int *Ap, *Ai, *map;   /* permuted upper triangle in CSC, diagonal first in each column;
                              map[p] = slot of K's entry p */
     double *Ax;
+    int *Kp, *Kj;         /* K's pattern 0-based (the same entries in the same order) */
     int *etree, *Lnz, *Lp, *Li;
+    int *Rp, *Ri;         /* the columns of row k of L in the order they are eliminated */
     double *Lx, *D, *Dinv;
     signed char *sign, *mark;
     int *iwork;           /* 3 n */
@@ -200,6 +204,7 @@ static void factor_free(Factor *f) {
     free(f->perm); free(f->iperm); free(f->Ap); free(f->Ai); free(f->map); free(f->Ax);
     free(f->etree); free(f->Lnz); free(f->Lp); free(f->Li); free(f->Lx); free(f->D); free(f->Dinv);
     free(f->sign); free(f->mark); free(f->iwork); free(f->y); free(f->r); free(f->x);
+    free(f->Kp); free(f->Kj); free(f->Rp); free(f->Ri);
     free(f);
 }
 
@@ -255,8 +260,32 @@ static Factor *analyse(int n, const int *ia, const int *ja, const double *a) {
     }
     f->Lp[0] = 0;
     for (int i = 0; i < n; i++) f->Lp[i + 1] = f->Lp[i] + f->Lnz[i];
-    f->Li = malloc(((size_t)f->Lp[n] + 1) * sizeof(int)); f->Lx = malloc(((size_t)f->Lp[n] + 1) * sizeof(double));
-    if (!f->Li || !f->Lx) { factor_free(f); return NULL; }
+    size_t nL = (size_t)f->Lp[n];
+    f->Li = malloc((nL + 1) * sizeof(int)); f->Lx = malloc((nL + 1) * sizeof(double));
+    f->Rp = malloc(((size_t)n + 1) * sizeof(int)); f->Ri = malloc((nL + 1) * sizeof(int));
+    f->Kp = malloc(((size_t)n + 1) * sizeof(int)); f->Kj = malloc(((size_t)f->nnz + 1) * sizeof(int));
+    if (!f->Li || !f->Lx || !f->Rp || !f->Ri || !f->Kp || !f->Kj) { factor_free(f); return NULL; }
+    for (int i = 0; i <= n; i++) f->Kp[i] = ia[i] - 1;
+    for (int p = 0; p < f->nnz; p++) f->Kj[p] = ja[p] - 1;
+    /* the symbolic factorization: row k of L (its pattern by walks up the elimination tree from
+     * the entries of column k of the permuted K, in an order in which each column comes after
+     * those it depends on), and the row indices Li, the same for every factorization */
+    int *path = f->iwork, *fill = f->iwork + n, m = 0;
+    for (int i = 0; i < n; i++) fill[i] = f->Lp[i];
+    for (int k = 0; k < n; k++) {
+        int start = m;
+        for (int p = f->Ap[k]; p < f->Ap[k + 1]; p++) {
+            int i = f->Ai[p], len = 0;
+            if (i == k || f->mark[i]) continue;
+            for (; i != -1 && i < k && !f->mark[i]; i = f->etree[i]) { f->mark[i] = 1; path[len++] = i; }
+            while (len) f->Ri[m++] = path[--len];
+        }
+        /* (processed last to first: the reverse of the order found) */
+        for (int a = start, b = m - 1; a < b; a++, b--) { int t = f->Ri[a]; f->Ri[a] = f->Ri[b]; f->Ri[b] = t; }
+        f->Rp[k] = start;
+        for (int q = start; q < m; q++) { int c = f->Ri[q]; f->Li[fill[c]++] = k; f->mark[c] = 0; }
+    }
+    f->Rp[n] = m;
     return f;
 }
 
@@ -270,33 +299,24 @@ static int factorize(Factor *f, const double *a) {
         f->sign[k] = d > 0 ? 1 : -1;
         f->Ax[f->Ap[k]] = d + f->sign[k] * STATIC_EPS;
     }
-    int *pattern = f->iwork, *path = f->iwork + n, *fill = f->iwork + 2 * n;
-    double *y = f->y;
-    for (int i = 0; i < n; i++) fill[i] = f->Lp[i];
+    int *fill = f->iwork;
+    const int *Lp = f->Lp, *Li = f->Li, *Ri = f->Ri;
+    double *y = f->y, *Lx = f->Lx, *Dinv = f->Dinv;
+    for (int i = 0; i < n; i++) fill[i] = Lp[i];
     f->neg = 0;
     for (int k = 0; k < n; k++) {
-        /* row k of L: the nonzero pattern by walks up the elimination tree, then the values */
-        int m = 0;
-        double d = 0.0;
-        for (int p = f->Ap[k]; p < f->Ap[k + 1]; p++) {
-            int i = f->Ai[p];
-            if (i == k) { d = f->Ax[p]; continue; }
-            y[i] = f->Ax[p];
-            if (f->mark[i]) continue;
-            int len = 0;
-            for (; i != -1 && i < k && !f->mark[i]; i = f->etree[i]) { f->mark[i] = 1; path[len++] = i; }
-            while (len) pattern[m++] = path[--len];
-        }
-        for (int q = m - 1; q >= 0; q--) {
-            int c = pattern[q], t = fill[c];
+        /* row k of L: y = column k of K above the diagonal, then the eliminations of row k */
+        double d = f->Ax[f->Ap[k]];
+        for (int p = f->Ap[k] + 1; p < f->Ap[k + 1]; p++) y[f->Ai[p]] = f->Ax[p];
+        for (int q = f->Rp[k]; q < f->Rp[k + 1]; q++) {
+            int c = Ri[q], t = fill[c];
             double yc = y[c];
-            for (int p = f->Lp[c]; p < t; p++) y[f->Li[p]] -= f->Lx[p] * yc;
-            f->Li[t] = k;
-            f->Lx[t] = yc * f->Dinv[c];
-            d -= yc * f->Lx[t];
-            fill[c]++;
+            for (int p = Lp[c]; p < t; p++) y[Li[p]] -= Lx[p] * yc;
+            double l = yc * Dinv[c];
+            Lx[t] = l;
+            d -= yc * l;
+            fill[c] = t + 1;
             y[c] = 0.0;
-            f->mark[c] = 0;
         }
         if (!isfinite(d)) return -1;
         if (fabs(d) < DYNAMIC_EPS) d = f->sign[k] * DYNAMIC_DELTA;
@@ -308,42 +328,57 @@ static int factorize(Factor *f, const double *a) {
 }
 
 /* x := (L D L^T)^-1 x, in the permuted order */
-static void ldl_solve(const Factor *f, double *x) {
+static void ldl_solve(const Factor *f, double *restrict x) {
     int n = f->n;
+    const int *Lp = f->Lp, *Li = f->Li;
+    const double *Lx = f->Lx, *Dinv = f->Dinv;
     for (int i = 0; i < n; i++) {
         double xi = x[i];
-        for (int p = f->Lp[i]; p < f->Lp[i + 1]; p++) x[f->Li[p]] -= f->Lx[p] * xi;
+        for (int p = Lp[i]; p < Lp[i + 1]; p++) x[Li[p]] -= Lx[p] * xi;
     }
-    for (int i = 0; i < n; i++) x[i] *= f->Dinv[i];
+    for (int i = 0; i < n; i++) x[i] *= Dinv[i];
     for (int i = n - 1; i >= 0; i--) {
         double s = x[i];
-        for (int p = f->Lp[i]; p < f->Lp[i + 1]; p++) s -= f->Lx[p] * x[f->Li[p]];
+        for (int p = Lp[i]; p < Lp[i + 1]; p++) s -= Lx[p] * x[Li[p]];
         x[i] = s;
     }
 }
 
+/* r := K x from the upper triangle (row i's entries: a column j >= i, and the mirror entry) */
+static void kkt_multiply(const Factor *f, const double *restrict a, const double *restrict x, double *restrict r) {
+    int n = f->n;
+    const int *Kp = f->Kp, *Kj = f->Kj;
+    for (int i = 0; i < n; i++) r[i] = 0.0;
+    for (int i = 0; i < n; i++) {
+        double xi = x[i], s = 0.0;
+        for (int p = Kp[i]; p < Kp[i + 1]; p++) {
+            int j = Kj[p];
+            s += a[p] * x[j];
+            if (j != i) r[j] += a[p] * xi;
+        }
+        r[i] += s;
+    }
+}
+
+#define MAX_ABS(m, v) do { double v_ = fabs(v); if (v_ > (m)) (m) = v_; } while (0)
+
 /* b := K^-1 b, refined against K (see the header) */
 static void solve(Factor *f, const double *a, double *b) {
     int n = f->n;
+    const int *iperm = f->iperm;
     double *x = f->x, *r = f->r, *t = f->y, bnorm = 0.0, previous = INFINITY;
-    for (int i = 0; i < n; i++) { t[f->iperm[i]] = b[i]; bnorm = fmax(bnorm, fabs(b[i])); }
+    for (int i = 0; i < n; i++) { t[iperm[i]] = b[i]; MAX_ABS(bnorm, b[i]); }
     ldl_solve(f, t);
-    for (int i = 0; i < n; i++) x[i] = t[f->iperm[i]];
+    for (int i = 0; i < n; i++) x[i] = t[iperm[i]];
     for (int step = 0; step < REFINE_MAX; step++) {
         double kx = 0.0, rnorm = 0.0;
-        for (int i = 0; i < n; i++) r[i] = 0.0;
-        for (int i = 0; i < n; i++)
-            for (int p = f->ia[i] - 1; p < f->ia[i + 1] - 1; p++) {
-                int j = f->ja[p] - 1;
-                r[i] += a[p] * x[j];
-                if (j != i) r[j] += a[p] * x[i];
-            }
-        for (int i = 0; i < n; i++) { kx = fmax(kx, fabs(r[i])); r[i] = b[i] - r[i]; rnorm = fmax(rnorm, fabs(r[i])); }
+        kkt_multiply(f, a, x, r);
+        for (int i = 0; i < n; i++) { MAX_ABS(kx, r[i]); r[i] = b[i] - r[i]; MAX_ABS(rnorm, r[i]); }
         if (rnorm <= REFINE_TOL * (kx + bnorm) || rnorm > 0.5 * previous) break;
         previous = rnorm;
-        for (int i = 0; i < n; i++) t[f->iperm[i]] = r[i];
+        for (int i = 0; i < n; i++) t[iperm[i]] = r[i];
         ldl_solve(f, t);
-        for (int i = 0; i < n; i++) x[i] += t[f->iperm[i]];
+        for (int i = 0; i < n; i++) x[i] += t[iperm[i]];
     }
     for (int i = 0; i < n; i++) { b[i] = x[i]; t[i] = 0.0; }
 }
