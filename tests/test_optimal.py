@@ -795,3 +795,33 @@ def test_a_free_middle_solve_that_fails_keeps_the_true_cruise_optimum_and_says_w
     assert free and not any(r["success"] for r in free)
     assert res.info["iterations"] == sum(r["iterations"] for r in res.info["rounds"])
     assert res.info["mesh_intervals"] == get_ocp(DEFAULT_N).K  # (the true-cruise NLP's)
+
+
+def test_the_free_middle_re_solve_tries_the_exact_hessian_first_then_quasi_newton(monkeypatch):
+    """The free-middle re-solve's first try (FREE_MIDDLE_FIRST_TRY, the exact Hessian) made to
+    stop after one iteration: its round says so (exact Hessian, monotone barrier, not a
+    success), "quasi-newton-near" follows from the same start and converges, and the plan is
+    the free-middle optimum, faster than the true cruise and verified. On the paper's experiment
+    itself the first try converges (the measurement that chose it, toptray.ocp.NEAR_ATTEMPTS)."""
+    import toptray.ocp as ocp_mod
+    import toptray.planners.optimal as opt_mod
+
+    default = plan(paper_task(), "optimal")
+    free = [r for r in default.info["rounds"] if r["start"] == opt_mod.FREE_MIDDLE_START]
+    assert free[0]["attempt"] == opt_mod.FREE_MIDDLE_FIRST_TRY == "newton-near" and free[0]["success"]
+    assert free[0]["hessian"] == "exact" and free[0]["barrier"] == "monotone"
+
+    first = opt_mod.FREE_MIDDLE_FIRST_TRY
+    monkeypatch.setitem(ocp_mod.NEAR_ATTEMPTS, first, {**ocp_mod.NEAR_ATTEMPTS[first], "ipopt.max_iter": 1})
+    get_ocp.cache_clear()  # (NLPs whose tries were built with the real options)
+    try:
+        res = plan(paper_task(), "optimal")
+    finally:
+        monkeypatch.undo()
+        get_ocp.cache_clear()
+    assert res.status is Status.OPTIMAL and res.check.passed
+    free = [r for r in res.info["rounds"] if r["start"] == opt_mod.FREE_MIDDLE_START]
+    assert free[0]["attempt"] == first and not free[0]["success"] and free[0]["iterations"] == 1
+    assert free[1]["attempt"] == ocp_mod.NEAR_FALLBACK[first] == "quasi-newton-near" and free[1]["success"]
+    assert free[1]["hessian"] == "limited-memory"
+    assert res.info["middle"]["free"] is True and res.duration < res.info["middle"]["true_cruise_duration"]

@@ -142,18 +142,39 @@ ATTEMPTS = {
     "monotone": ROBUST_OPTIONS,
 }
 #: tries made only where asked (:meth:`TrayOCP.attempt_solver`), not in the order of ATTEMPTS:
-#: "quasi-newton-near" is the first try from a converged optimum of a relaxed problem (the
-#: free-middle re-solve, :func:`toptray.planners.optimal.plan_optimal`): IPOPT pushes the
+#: "quasi-newton-near" is a try from a converged optimum of a relaxed problem (the free-middle
+#: re-solve, :func:`toptray.planners.optimal.plan_optimal`; its first try until 2026-12-24, now
+#: the fallback of "newton-near", below): IPOPT pushes the
 #: starting point only 1e-6 (relative) into its bounds instead of 1e-2, so the solve begins
 #: next to that optimum. Measured on 12 lines from the true-cruise optimum (one free middle
 #: interval; the NLP optima, before the 1 kHz check): with 1e-6 the
 #: paper's experiment 74 iterations to -0.288 % (IPOPT's default push: 35 + 86 after a stall,
 #: to -0.121 %), 0.5 m at +28.6 deg -0.338 % (-0.143 %), 0.8 m at -28.6 deg -0.294 %
-#: (-0.218 %), the same optimum on the other 9; 1e-5 and 1e-7 were worse on 3 and 4 of them
+#: (-0.218 %), the same optimum on the other 9; 1e-5 and 1e-7 were worse on 3 and 4 of them.
+#: "newton-near" is the first try of the free-middle re-solve: the exact Hessian with the
+#: monotone barrier update from NEWTON_NEAR_MU_INIT, pushed 1e-6 into the bounds as above, at
+#: most NEWTON_NEAR_MAX_ITER iterations; should it fail, "quasi-newton-near" follows
+#: (NEAR_FALLBACK), then the tries of ATTEMPTS. Measured (2026-12-24, compiled, toptray's LDLT)
+#: against "quasi-newton-near" first: the paper's experiment 53 iterations to 1.26813 s, no
+#: tightening round, instead of 66 + 14 to 1.26867 s (the default plan's NLP 0.091 against
+#: 0.150 s); on 88 tasks (48 grid, 40 random with seed 12; see docs/measurements.md) NLP
+#: 24.7 -> 21.8 s (median ratio 0.915), all optimal, T* +0.001 % on average (-0.08 % to
+#: +0.06 %); mu_init 1e-6 and 1e-4 gave 22.5 and 22.1 s. Without the cap and the fallback the
+#: release property profile found a plan that ran out of its iteration budget (0.43 m along x,
+#: r = 1 mm, h = 0.43 m, mu 1.05, v_max 0.26 m/s); with them that task's try stops at the cap
+#: and "quasi-newton-near" makes the same plan as before
+NEWTON_NEAR_MU_INIT = 1e-5
+NEWTON_NEAR_MAX_ITER = 100
 NEAR_ATTEMPTS = {
     "quasi-newton-near": {**_LBFGS, "ipopt.adaptive_mu_globalization": "kkt-error",
                           "ipopt.bound_push": 1e-6, "ipopt.bound_frac": 1e-6},
+    "newton-near": {"ipopt.mu_strategy": "monotone", "ipopt.mu_init": NEWTON_NEAR_MU_INIT,
+                    "ipopt.bound_push": 1e-6, "ipopt.bound_frac": 1e-6, "ipopt.max_iter": NEWTON_NEAR_MAX_ITER},
 }
+#: the try made after a failed near try, before those of ATTEMPTS
+NEAR_FALLBACK = {"newton-near": "quasi-newton-near"}
+#: the tries with the monotone barrier update (their rounds say so: ``barrier``)
+MONOTONE_TRIES = ("monotone", "newton-near")
 
 
 def exact_phase_layout(switches, T: float, N: int, ramp_max: float = np.inf):

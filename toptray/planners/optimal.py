@@ -48,7 +48,7 @@ Procedure:
    rates at its start, zero jerks, :meth:`toptray.ocp.TrayOCP.bounds`), a restriction: the
    tray must stop rotating where the acceleration passes zero. The converged optimum (tilted)
    is re-solved with the middle free, cut into :data:`FREE_MIDDLE_INTERVALS` intervals, from
-   that optimum (start ``"free middle"``, first try ``quasi-newton-near``), checked and
+   that optimum (start ``"free middle"``, first try :data:`FREE_MIDDLE_FIRST_TRY`), checked and
    tightened as above; it replaces the true-cruise plan only if it converged, is faster and
    passes the 1 kHz check (``info["middle"]``: ``free``, ``true_cruise_duration``,
    ``intervals``, a ``note`` where it was kept). ``free_middle=False`` (CLI ``--true-cruise``)
@@ -76,7 +76,8 @@ from ..deadline import FORK_AVAILABLE, ForkedCall, usable_cores
 from ..errors import Infeasible, InvalidInput, SolverFailed
 from ..linear_solver import LINEAR_SOLVERS
 from ..model import Task
-from ..ocp import ACCEPTABLE_STATUS, ATTEMPTS, NX, MotionScales, get_ocp, split_middle
+from ..ocp import (ACCEPTABLE_STATUS, ATTEMPTS, MONOTONE_TRIES, NEAR_FALLBACK, NX, MotionScales, get_ocp,
+                   split_middle)
 from ..piecewise import JerkSegments
 from .paper import plan_paper
 from .scurve_planner import level_tray_limits, plan_scurve, trajectory_for
@@ -297,7 +298,8 @@ def _solve_from(task, ocp, start_name, ref_traj, ref_info, tilt, roll, max_round
     ``free_middle``: the middle interval free instead of a true cruise
     (:meth:`toptray.ocp.TrayOCP.bounds`); ``tightened_bounds``: the (margin, limits) to begin
     with instead of the task's (those an earlier solve from ``initial`` was tightened to);
-    ``first_attempt``: the first try (then those of ATTEMPTS) instead of ATTEMPTS' first.
+    ``first_attempt``: the first try (then its fallback of :data:`toptray.ocp.NEAR_FALLBACK`, if any,
+    then those of ATTEMPTS) instead of ATTEMPTS' first.
     """
     N = ocp.N
 
@@ -349,7 +351,7 @@ def _solve_from(task, ocp, start_name, ref_traj, ref_info, tilt, roll, max_round
             if ocp.solver_name == "ipopt":
                 extra["attempt"] = label or ((STALL_POLISH if guess is not None else "warm start") if warm else attempt)
                 extra["hessian"] = "limited-memory" if quasi_newton else "exact"
-                if attempt == "monotone" and not warm:
+                if attempt in MONOTONE_TRIES and not warm:
                     extra["barrier"] = "monotone"
             # (an acceptable point is never a success, toptray.ocp.converged)
             # (and a try at its iteration cap: its last iterate is finished the same way)
@@ -372,7 +374,7 @@ def _solve_from(task, ocp, start_name, ref_traj, ref_info, tilt, roll, max_round
             pending = tries
         elif rnd == 0 and first_attempt is not None and ocp.solver_name == "ipopt":
             sol = solve(first_attempt)
-            pending = tries
+            pending = ([NEAR_FALLBACK[first_attempt]] if first_attempt in NEAR_FALLBACK else []) + tries
         else:
             sol = solve(tries[0], lam)
             pending = tries[1:] if (rnd == 0 and ocp.solver_name == "ipopt") else []
@@ -575,6 +577,10 @@ FREE_MIDDLE_SCALES = ("v", "a", "j", "w", "alpha", "jr")
 #: 0.2 m x and the 0.3 m y lines (28 and 44 s of plan instead of about 3 s), failed after 62
 #: iterations on the paper's experiment and converged on the 0.5 m x line only
 FREE_MIDDLE_SOLVERS = ("ipopt",)
+#: the first try of the free-middle re-solve (then "quasi-newton-near", then the tries of
+#: ATTEMPTS): the exact Hessian from the true-cruise optimum, the monotone barrier update from a
+#: small mu (:data:`toptray.ocp.NEAR_ATTEMPTS`, with the measurements that chose it)
+FREE_MIDDLE_FIRST_TRY = "newton-near"
 
 
 def _free_the_middle(task, ocp, roll, max_rounds, budget, best, unit, all_rounds, derivatives):
@@ -604,7 +610,7 @@ def _free_the_middle(task, ocp, roll, max_rounds, budget, best, unit, all_rounds
     traj, sol, rounds, margin, limits, _ = _solve_from(
         task, ocp_free, FREE_MIDDLE_START, None, None, True, roll, max_rounds, budget,
         initial=(w0, h_ref, scale, ramp_max), free_middle=True, tightened_bounds=(best[3], best[4]),
-        first_attempt="quasi-newton-near")
+        first_attempt=FREE_MIDDLE_FIRST_TRY)
     all_rounds += rounds
     if traj is None or not rounds[-1]["success"]:
         record["note"] = f"the free-middle solve did not converge ({rounds[-1]['status']}): the true-cruise optimum kept"
