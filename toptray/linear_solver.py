@@ -36,7 +36,10 @@ MUMPS: from the cold guess of the paper's experiment it failed with the LDLᵀ (
 1000-iteration cap; N = 15: restoration failed) where MUMPS took 244 and 290 iterations; a
 static regularization of 1e-8 or 1e-12 failed on both, 1e-14 on N = 6 (N = 15: 178
 iterations), and so did reporting tiny pivots to IPOPT as a singular matrix; the monotone
-exact-Hessian try took the same 59 and 100 iterations with both.
+exact-Hessian try took the same 59 and 100 iterations with both. Since 2026-12-24 the symbolic
+part of the factorization is done once in the analysis and the refinement's products are summed
+per row: factorization 0.44 -> 0.35 ms, a refined solve 0.30 -> 0.22 ms on the paper
+experiment's KKT matrices (docs/measurements.md).
 """
 
 from __future__ import annotations

@@ -598,7 +598,7 @@ class TrayOCP:
             # iterates
             opts = {**opts, **{key: self.solver.get_function(name) for key, name in DERIVATIVES.items()}}
             # the linear solver: toptray's LDLT for every variant (the quasi-Newton tries, the
-            # warm starts, the monotone try), MUMPS for the exact-Hessian try with the adaptive
+            # warm starts, the monotone try, the near tries), MUMPS for the exact-Hessian try with the adaptive
             # barrier ("newton", this solver): from the cold guess of the paper's experiment that
             # try took 244 (N = 6) and 290 (N = 15) iterations with MUMPS and failed with the LDLT
             # (1000-iteration cap, restoration failure), whatever its regularization

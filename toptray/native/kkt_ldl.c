@@ -26,7 +26,8 @@
  * IPOPT checks the residuals of its own solves and regularizes the system where they fail.
  * Limitation: without pivoting, a factorization of K with an indefinite Hessian block can grow
  * without bound, and refinement cannot repair it; toptray therefore uses this library for
- * IPOPT's limited-memory BFGS tries (positive definite), its warm starts and its monotone try,
+ * IPOPT's limited-memory BFGS tries (positive definite), its warm starts, its monotone try and
+ * the free-middle re-solve's exact-Hessian first try (which falls back on limited-memory BFGS),
  * and MUMPS for the exact-Hessian try with the adaptive barrier and for the robot NLP (see
  * docs/measurements.md). A remedy would be 2x2 (Bunch-Kaufman) pivots.
  * Not thread-safe across solves that share one handle (IPOPT's use); the ordering cache is
