@@ -105,3 +105,30 @@ def test_cli_compile_applies_to_the_optimal_method_only(capsys):
     code, out, err = run(["plan", "--method", "paper", "--compile"], capsys)
     assert code == 2 and out == ""
     assert "--compile and --linear-solver apply to --method optimal, not 'paper'" in err and err.count("\n") == 1
+
+
+def test_by_default_the_tray_nlp_is_compiled_where_a_compiler_works(tmp_path, monkeypatch, fresh_ocps):
+    """compile=None (toptray.planners.optimal.DEFAULT_DERIVATIVES, "auto"): with an empty cache
+    and no working compiler the plan is CasADi's evaluation and the compile is not tried again
+    for the next NLP of the process (the failure is remembered); with the compiler the libraries
+    are compiled into the cache and the plan is made over them, bit for bit CasADi's."""
+    from toptray import compiled
+
+    monkeypatch.setenv("TOPTRAY_CACHE", str(tmp_path))
+    monkeypatch.setenv("CC", str(tmp_path / "no-such-compiler"))
+    monkeypatch.setattr(compiled, "_AUTO_FAILED", set())
+    starts = []
+    real_start = compiled._start
+    monkeypatch.setattr(compiled, "_start", lambda *a, **k: starts.append(a[2]) or real_start(*a, **k))
+    without = plan(paper_task(), "optimal", linear_solver="mumps")
+    assert without.ok and without.info["derivatives"] == "sx"
+    assert not list(tmp_path.glob("tray_stage_*.so"))
+    # one attempt for the first NLP (a failed start of the compiler), none for the free-middle NLP
+    assert len(starts) == 1 and len(compiled._AUTO_FAILED) == 1
+    monkeypatch.delenv("CC")
+    get_ocp.cache_clear()
+    mine = plan(paper_task(), "optimal", linear_solver="mumps")
+    assert mine.ok and mine.info["derivatives"] == "compiled"
+    assert len(list(tmp_path.glob("tray_stage_*.so"))) == len(COMPILED_TRAY_FUNCTIONS)
+    assert mine.duration == without.duration
+    assert np.array_equal(mine.trajectory.sample_1khz().position, without.trajectory.sample_1khz().position)

@@ -145,8 +145,8 @@ def build_parser() -> argparse.ArgumentParser:
     g.add_argument("--compile", action="store_true",
                    help="evaluate the NLP's stage functions as compiled C (needs a C compiler; compiled once into "
                    "$TOPTRAY_CACHE or ~/.cache/toptray: about 2.5 s for the tray-level NLP, about 40 s for the robot's "
-                   "per tray offset, any object; without --compile, libraries already there are used: the same plan, "
-                   "bit for bit)")
+                   "per tray offset, any object; without --compile the tray-level NLP's are compiled where a C "
+                   "compiler works, and the robot NLP's used if already there: the same plan, bit for bit)")
     g = pp.add_argument_group("robot (with --method optimal)")
     g.add_argument("--robot", choices=["panda"], default=None,
                    help="plan the joint motion of a Franka Panda holding the tray (exports q1..q7, tau1..tau7 too)")

@@ -153,15 +153,33 @@ def cached_or_compiled(names: list[str], keys: list[bytes], build) -> list[ca.Fu
     return [ca.external(name, str(lib)) for name, lib in zip(names, libraries)]
 
 
+#: the "if-possible" compiles that failed in this process (names, key, cache folder, compiler)
+_AUTO_FAILED: set = set()
+
+
 def stage_library(names: list[str], key: bytes, derivatives: str, build) -> dict | None:
     """The functions ``names`` (all determined by ``key``) as compiled code, by name, for an NLP's
     ``derivatives`` setting: "compiled" loads them, compiling them into the cache first if needed
-    (:func:`cached_or_compiled`); "cached" loads them only if all are cached (:func:`cached`),
-    else None; anything else: None (CasADi's evaluation). Raises :class:`CompileError`."""
-    if derivatives not in ("compiled", "cached"):
+    (:func:`cached_or_compiled`); "if-possible" the same where that works, else None (no working
+    compiler, or a library that does not load); "cached" loads them only if all are cached
+    (:func:`cached`), else None; anything else: None (CasADi's evaluation). Raises
+    :class:`CompileError` ("compiled" only)."""
+    if derivatives not in ("compiled", "if-possible", "cached"):
         return None
     keys = [key] * len(names)
-    found = cached(names, keys) if derivatives == "cached" else cached_or_compiled(names, keys, build)
+    if derivatives == "cached":
+        found = cached(names, keys)
+    elif derivatives == "if-possible":
+        failed = (tuple(names), key, str(cache_dir()), os.environ.get("CC", "cc"))
+        if failed in _AUTO_FAILED:  # (tried in this process already: not once per NLP)
+            return None
+        try:
+            found = cached_or_compiled(names, keys, build)
+        except (CompileError, RuntimeError):  # (RuntimeError: CasADi could not load a library)
+            _AUTO_FAILED.add(failed)
+            found = None
+    else:
+        found = cached_or_compiled(names, keys, build)
     return None if found is None else dict(zip(names, found))
 
 

@@ -495,7 +495,7 @@ class TrayOCP:
                  middle: int = 1, linear_solver: str = "auto"):
         if solver not in ("ipopt", "fatrop"):
             raise ValueError(f"unknown solver {solver!r}")
-        if derivatives not in ("sx", "compiled", "cached"):
+        if derivatives not in ("sx", "compiled", "auto", "cached"):
             raise ValueError(f"unknown derivatives {derivatives!r}")
         self.N, self.interior, self.solver_name, self.middle = N, interior, solver, middle
         #: the linear solver asked for (:data:`toptray.linear_solver.LINEAR_SOLVERS`) and the one
@@ -520,8 +520,8 @@ class TrayOCP:
         self.n_path = NPATH * (interior + 1)
 
         final = no_final_rows(NXS, NP)
-        # the compiled stage functions (derivatives "compiled", or "cached" if they are in the
-        # cache), None where CasADi evaluates the NLP
+        # the compiled stage functions (derivatives "compiled"; "auto" where the compiler works;
+        # "cached" if they are in the cache), None where CasADi evaluates the NLP
         lib = _compiled_stage_functions(step, stage_path, derivatives) if solver == "ipopt" else None
         self.derivatives = "sx" if lib is None else "compiled"
         self.nw = K * (NXS + NUS) + NXS
@@ -861,8 +861,9 @@ COMPILED_TRAY_FUNCTIONS = ("tray_stage_hess", "tray_stage_jac", "tray_stage_step
 
 def _compiled_stage_functions(step, stage_path, derivatives: str) -> dict | None:
     """The tray-level stage functions of :data:`COMPILED_TRAY_FUNCTIONS` as compiled code, by
-    name: with ``derivatives`` "compiled" compiled into the cache first if needed, with "cached"
-    only if all are cached, else (and with "sx") None. Raises
+    name: with ``derivatives`` "compiled" compiled into the cache first if needed, with "auto" the
+    same where the system's compiler works (else None), with "cached" only if all are cached,
+    else (and with "sx") None. Raises
     :class:`~toptray.compiled.CompileError` for "compiled" without a working compiler."""
     names = list(COMPILED_TRAY_FUNCTIONS)
 
@@ -871,7 +872,8 @@ def _compiled_stage_functions(step, stage_path, derivatives: str) -> dict | None
         return [renamed(d["stage_hess"], names[0]), renamed(d["stage_jac"], names[1]), renamed(step, names[2]),
                 renamed(stage_path, names[3])]
 
-    return stage_library(names, derivation_key(step, stage_path, REG), derivatives, build)
+    return stage_library(names, derivation_key(step, stage_path, REG),
+                         "if-possible" if derivatives == "auto" else derivatives, build)
 
 
 def get_ocp(N: int, interior: int = 2, solver: str = "ipopt", options: tuple = (), derivatives: str = "sx",
@@ -879,7 +881,8 @@ def get_ocp(N: int, interior: int = 2, solver: str = "ipopt", options: tuple = (
     """The NLP for this shape, built once per process and reused across solves (``options``:
     extra solver options as a tuple of (key, value) pairs; ``derivatives``: "sx" CasADi's
     evaluation, "compiled" the stage functions as compiled C, compiled into the cache first if
-    needed, "cached" those if the cache has them, else CasADi's, :data:`COMPILED_TRAY_FUNCTIONS`;
+    needed, "auto" the same where the system's C compiler works, else CasADi's, "cached" those if
+    the cache has them, else CasADi's, :data:`COMPILED_TRAY_FUNCTIONS`;
     the same values either way, so the same plan; ``middle``: intervals between the phases;
     ``linear_solver``: IPOPT's, :data:`toptray.linear_solver.LINEAR_SOLVERS`, by default
     toptray's LDLᵀ where a C compiler builds it, see :func:`toptray.linear_solver.resolve`).

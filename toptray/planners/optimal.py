@@ -483,8 +483,10 @@ def plan_optimal(
     (:func:`speculative_start`); the same plan, sooner where it is needed (the robot's
     warm-start re-plans). ``compile``: True: the NLP's stage functions as compiled C
     (:data:`toptray.ocp.COMPILED_TRAY_FUNCTIONS`; compiled into the cache on first use, about
-    2.5 s); None (default): the compiled code if its libraries are in the cache, else CasADi's
-    evaluation; False: CasADi's only. The same values bit for bit either way, so the same plan;
+    2.5 s; :class:`~toptray.compiled.CompileError`, an InvalidInput, without a working compiler);
+    None (default): the same where the system's C compiler works, else CasADi's evaluation
+    (:data:`DEFAULT_DERIVATIVES`); False: CasADi's only. The same values bit for bit either way, so the
+    same plan;
     ``info["derivatives"]`` says which ("compiled" or "sx"). ``free_middle``: re-solve the
     converged tilted optimum with the middle interval free instead of a true cruise (step 6 of
     the module docstring). Measured on 21 lines and objects (:data:`FREE_MIDDLE_INTERVALS`): 0.21 %
@@ -510,7 +512,7 @@ def plan_optimal(
     options.choice("linear solver", linear_solver, LINEAR_SOLVERS)
     if solver == "fatrop" and linear_solver != "auto":
         raise InvalidInput(f"linear solver {linear_solver!r} is IPOPT's; fatrop has its own")
-    derivatives = "cached" if compile is None else ("compiled" if options.flag("compile", compile) else "sx")
+    derivatives = DEFAULT_DERIVATIVES if compile is None else ("compiled" if options.flag("compile", compile) else "sx")
     t0 = time.monotonic()
     traj, info, slower = _plan_on_mesh(task, N, interior, solver, warm_start, tilt, roll, max_rounds, time_limit,
                                        iteration_budget, steep_cold_start, level_start, speculate, derivatives,
@@ -548,6 +550,15 @@ def plan_optimal(
                             "reason": f"the optimum on N = {N} ({traj.duration:.6f} s) was slower than the analytic plan"}
     return fine_traj, fine
 
+
+#: the tray-level NLP's derivatives with ``compile=None`` (:func:`toptray.ocp.get_ocp`): "auto",
+#: the stage functions compiled where the system's compiler works (since 2026-12-24; before,
+#: "cached": only libraries already in the cache were used). Why: the paper experiment's
+#: default plan 0.077 s of NLP compiled against 0.155 s with CasADi's evaluation (bench_optimal.py;
+#: its exact-Hessian free-middle re-solve evaluates the Hessian 53 times, 0.24 against 1.2 ms a
+#: call), for one compile of about 2.5 s per machine and interior-point count. The robot NLP's own
+#: functions (about 40-70 s to compile) stay opt-in (toptray.planners.robot_optimal)
+DEFAULT_DERIVATIVES = "auto"
 
 #: name of the start that re-solves the optimum with its middle interval free
 FREE_MIDDLE_START = "free middle"
@@ -627,7 +638,7 @@ def _free_the_middle(task, ocp, roll, max_rounds, budget, best, unit, all_rounds
 
 def _plan_on_mesh(task: Task, N: int, interior: int, solver: str, warm_start: str, tilt: bool, roll: bool,
                   max_rounds: int, time_limit: float, iteration_budget: int, steep_cold_start: bool = True,
-                  level_start: bool = True, speculate: bool = False, derivatives: str = "cached",
+                  level_start: bool = True, speculate: bool = False, derivatives: str = DEFAULT_DERIVATIVES,
                   free_middle: bool = True, linear_solver: str = "auto"):
     """:func:`plan_optimal` on one mesh (its options checked there): (trajectory, info, slower
     than the analytic bar)."""
