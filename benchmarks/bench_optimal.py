@@ -8,7 +8,8 @@
    linear solver (toptray's LDLT where a C compiler builds it, :mod:`toptray.linear_solver`)
    and, compiled, with MUMPS (``linear_solver="mumps"``), each as the default
    plan (the true-cruise optimum re-solved with the middle free) and with the middle kept a
-   true cruise (``free_middle=False``, ``--true-cruise``), IPOPT cold, fatrop warm; medians
+   true cruise (``free_middle=False``, ``--true-cruise``), IPOPT cold (with CasADi's evaluation
+   and compiled: the default where a C compiler works, ``compile=None``), fatrop warm; medians
    over repeats (the variants' plans made in turn), ratio against the cold IPOPT solve measured
    in the same run. "NLP" is the solver's wall time summed over all solves; "plan" adds the
    warm-start plan, the 1 kHz checks and the trajectory. The machine probe
@@ -48,7 +49,8 @@ def main(argv=None) -> int:
         for middle in (1, FREE_MIDDLE_INTERVALS):  # compiled into the cache once (about 2.5 s), not timed
             for linear_solver in ("auto", "mumps"):
                 get_ocp(15, 2, "ipopt", (), "compiled", middle, linear_solver)
-        rows += [("ipopt warm, compiled", dict(compile=True)), ("  true cruise", dict(compile=True, free_middle=False)),
+        rows += [("ipopt cold, compiled", dict(warm_start="cold", compile=True)),
+                 ("ipopt warm, compiled", dict(compile=True)), ("  true cruise", dict(compile=True, free_middle=False)),
                  ("  compiled, MUMPS", dict(compile=True, linear_solver="mumps")),
                  ("  true cruise, MUMPS", dict(compile=True, free_middle=False, linear_solver="mumps"))]
     except CompileError as exc:

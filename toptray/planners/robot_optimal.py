@@ -679,8 +679,8 @@ def plan_robot(task: Task, *, robot="panda", start_q=None, tray_offset: float = 
     compiled code if its libraries are in the cache, else CasADi's evaluation of the stage
     functions (the same values bit for bit, so the same plan; ``info["derivatives"]`` says
     which); False: CasADi's evaluation only. The tray-level plans of the warm start are made
-    with the same ``compile`` (:func:`~toptray.planners.optimal.plan_optimal`;
-    ``info["tray_level_derivatives"]``).
+    with the same ``compile`` (:func:`~toptray.planners.optimal.plan_optimal`, whose None
+    compiles the tray-level functions where the compiler works; ``info["tray_level_derivatives"]``).
     ``time_limit`` [s]: the wall-clock budget of the whole plan (step 6), None for none.
     ``tilt`` False: the tray is kept level (the level-tray NLP, ``RobotOCP(level=True)``, from
     the level tray-level optimum: the robot's baseline without tray rotation; the tray may still
