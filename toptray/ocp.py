@@ -156,15 +156,18 @@ ATTEMPTS = {
 #: most NEWTON_NEAR_MAX_ITER iterations; should it fail, "quasi-newton-near" follows
 #: (NEAR_FALLBACK), then the tries of ATTEMPTS. Measured (2026-12-24, compiled, toptray's LDLT)
 #: against "quasi-newton-near" first: the paper's experiment 53 iterations to 1.26813 s, no
-#: tightening round, instead of 66 + 14 to 1.26867 s (the default plan's NLP 0.091 against
-#: 0.150 s); on 88 tasks (48 grid, 40 random with seed 12; see docs/measurements.md) NLP
-#: 24.7 -> 21.8 s (median ratio 0.915), all optimal, T* +0.001 % on average (-0.08 % to
-#: +0.06 %); mu_init 1e-6 and 1e-4 gave 22.5 and 22.1 s. Without the cap and the fallback the
-#: release property profile found a plan that ran out of its iteration budget (0.43 m along x,
-#: r = 1 mm, h = 0.43 m, mu 1.05, v_max 0.26 m/s); with them that task's try stops at the cap
-#: and "quasi-newton-near" makes the same plan as before
+#: tightening round, instead of 66 + 14 to 1.26867 s (the default plan's NLP 0.071 against
+#: 0.145 s); on 88 tasks (48 grid, 40 random with seed 12; see docs/measurements.md), NLP time
+#: in all against 24.7 s, and the tries that reached the cap, by cap: 60: 24.2 s, 65 at the cap;
+#: 100: 21.6 s, 37; 150: 21.8 s, 23; 200: 20.5 s, 12; 300: 21.3 s, 6; 500: 21.1 s, 2 (the
+#: successes took 31-476 iterations); with 200 all 88 optimal, T* +0.002 % on average (-0.08 %
+#: to +0.08 %). mu_init 1e-6 and 1e-4 (cap 100) gave 22.5 and 22.0 s; the adaptive barrier
+#: (kkt-error) 26.5 s. Without the cap and the fallback the release property profile found a
+#: plan that ran out of its iteration budget (0.43 m along x, r = 1 mm, h = 0.43 m, mu 1.05,
+#: v_max 0.26 m/s); with them that task's try stops at the cap and "quasi-newton-near" makes the
+#: same plan as before
 NEWTON_NEAR_MU_INIT = 1e-5
-NEWTON_NEAR_MAX_ITER = 100
+NEWTON_NEAR_MAX_ITER = 200
 NEAR_ATTEMPTS = {
     "quasi-newton-near": {**_LBFGS, "ipopt.adaptive_mu_globalization": "kkt-error",
                           "ipopt.bound_push": 1e-6, "ipopt.bound_frac": 1e-6},
