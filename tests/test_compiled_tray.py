@@ -116,7 +116,7 @@ def test_by_default_the_tray_nlp_is_compiled_where_a_compiler_works(tmp_path, mo
 
     monkeypatch.setenv("TOPTRAY_CACHE", str(tmp_path))
     monkeypatch.setenv("CC", str(tmp_path / "no-such-compiler"))
-    monkeypatch.setattr(compiled, "_AUTO_FAILED", set())
+    monkeypatch.setattr(compiled, "_IF_POSSIBLE_FAILED", set())
     starts = []
     real_start = compiled._start
     monkeypatch.setattr(compiled, "_start", lambda *a, **k: starts.append(a[2]) or real_start(*a, **k))
@@ -124,7 +124,7 @@ def test_by_default_the_tray_nlp_is_compiled_where_a_compiler_works(tmp_path, mo
     assert without.ok and without.info["derivatives"] == "sx"
     assert not list(tmp_path.glob("tray_stage_*.so"))
     # one attempt for the first NLP (a failed start of the compiler), none for the free-middle NLP
-    assert len(starts) == 1 and len(compiled._AUTO_FAILED) == 1
+    assert len(starts) == 1 and len(compiled._IF_POSSIBLE_FAILED) == 1
     monkeypatch.delenv("CC")
     get_ocp.cache_clear()
     mine = plan(paper_task(), "optimal", linear_solver="mumps")

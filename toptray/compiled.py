@@ -154,7 +154,7 @@ def cached_or_compiled(names: list[str], keys: list[bytes], build) -> list[ca.Fu
 
 
 #: the "if-possible" compiles that failed in this process (names, key, cache folder, compiler)
-_AUTO_FAILED: set = set()
+_IF_POSSIBLE_FAILED: set = set()
 
 
 def stage_library(names: list[str], key: bytes, derivatives: str, build) -> dict | None:
@@ -171,12 +171,12 @@ def stage_library(names: list[str], key: bytes, derivatives: str, build) -> dict
         found = cached(names, keys)
     elif derivatives == "if-possible":
         failed = (tuple(names), key, str(cache_dir()), os.environ.get("CC", "cc"))
-        if failed in _AUTO_FAILED:  # (tried in this process already: not once per NLP)
+        if failed in _IF_POSSIBLE_FAILED:  # (tried in this process already: not once per NLP)
             return None
         try:
             found = cached_or_compiled(names, keys, build)
         except (CompileError, RuntimeError):  # (RuntimeError: CasADi could not load a library)
-            _AUTO_FAILED.add(failed)
+            _IF_POSSIBLE_FAILED.add(failed)
             found = None
     else:
         found = cached_or_compiled(names, keys, build)

@@ -554,9 +554,10 @@ def plan_optimal(
 #: the tray-level NLP's derivatives with ``compile=None`` (:func:`toptray.ocp.get_ocp`): "auto",
 #: the stage functions compiled where the system's compiler works (since 2026-12-24; before,
 #: "cached": only libraries already in the cache were used). Why: the paper experiment's
-#: default plan 0.077 s of NLP compiled against 0.155 s with CasADi's evaluation (bench_optimal.py;
+#: default plan 0.071 s of NLP compiled against 0.147 s with CasADi's evaluation (bench_optimal.py;
 #: its exact-Hessian free-middle re-solve evaluates the Hessian 53 times, 0.24 against 1.2 ms a
-#: call), for one compile of about 2.5 s per machine and interior-point count. The robot NLP's own
+#: call), for one compile per machine and interior-point count (about 2.5 s measured earlier; the
+#: README's main job on a clean CI machine took 0.8 s longer with it). The robot NLP's own
 #: functions (about 40-70 s to compile) stay opt-in (toptray.planners.robot_optimal)
 DEFAULT_DERIVATIVES = "auto"
 
