@@ -189,8 +189,6 @@ LEVEL_FASTER_TOL = 1e-3
 
 
 @pytest.mark.slow
-@pytest.mark.skipif(PROFILE != "release", reason="release profile only: its first example (a 2 cm line, r = 3 mm, "
-                    "h = 5 cm) runs two robot tries to the iteration cap, about 55 s")
 @examples(2)
 @given(robot_tasks())
 def test_level_robot_plans_verified_or_explained_and_never_faster_than_the_s_curve(task):
@@ -211,7 +209,9 @@ def test_level_robot_plans_verified_or_explained_and_never_faster_than_the_s_cur
     than the S-curve; with an intermediate fallback of the first solve (the cruise nodes banded,
     then the relaxed band), 14 optimal and 6 feasible; with them also after a failed warm start of a tightening round
     (LEVEL_WARM_TRY; 2026-12-23), 19 optimal and 1 infeasible (a line joint 2 cannot follow
-    with a level tray), none faster than the S-curve, the slowest plans 29-42 s."""
+    with a level tray), none faster than the S-curve, the slowest plans 29-42 s. Since the node
+    bands come first on lines shorter than LEVEL_BANDS_FIRST_BELOW (2026-12-24) that 2 cm line
+    takes 1.4 s instead of 55 s, and the test runs in the ci profile too (2 examples, 4 s)."""
     from toptray.robot.ocp import LEVEL_BAND
 
     res = judged(task, "optimal", robot="panda", tilt=False)

@@ -1005,11 +1005,22 @@ def test_a_short_level_line_whose_intervals_collapse_converges_with_the_node_ban
     profile): its optimum has no cruise, the node equalities at the ends of the collapsed
     intervals nearly repeat each other, and the tries of the first pass (kkt-error, filter) run
     to the 600-iteration cap (measured: 22-34 s each; before the node bands every try did, and
-    the plan failed after 163 s). Here those tries are cut short (stopped by their time limit at
-    once, so the test is quick); the node-band try after them must give a verified optimal plan,
-    never faster than the S-curve beyond LEVEL_FASTER_TOL (98 + 15 iterations measured)."""
+    the plan failed after 163 s). Shorter than LEVEL_BANDS_FIRST_BELOW, the line is first solved
+    with the node bands, which converge (111 + 15 iterations measured, 1.4 s compiled). With that
+    threshold at 0 the pass's tries come first: here they are cut short (stopped by their time
+    limit at once, so the test is quick), and the node-band try after them must give a verified
+    optimal plan, the same, never faster than the S-curve beyond LEVEL_FASTER_TOL."""
+    import toptray.planners.robot_optimal as robot_mod
     from toptray.robot.ocp import LEVEL_ROWS, RobotOCP
 
+    task = Task(np.array([0.02, 0.0, 0.0]), Cylinder(0.003, 0.05, 0.0038170350741115974, 1.0))
+    assert task.distance < robot_mod.LEVEL_BANDS_FIRST_BELOW
+    first = plan(task, "optimal", robot="panda", tilt=False, compile=False)
+    assert first.info["rounds"][0]["attempt"] == "node bands" and first.info["rounds"][0]["success"]
+    assert first.status.value == "optimal" and first.check.passed and first.info["level_rows"] == "node bands"
+    assert first.duration >= plan(task, "scurve").duration * (1 - LEVEL_FASTER_TOL)
+
+    monkeypatch.setattr(robot_mod, "LEVEL_BANDS_FIRST_BELOW", 0.0)
     real_solve = RobotOCP.solve
 
     def first_try_cut_short(self, *args, **kwargs):
@@ -1018,13 +1029,15 @@ def test_a_short_level_line_whose_intervals_collapse_converges_with_the_node_ban
         return real_solve(self, *args, **kwargs)
 
     monkeypatch.setattr(RobotOCP, "solve", first_try_cut_short)
-    task = Task(np.array([0.02, 0.0, 0.0]), Cylinder(0.003, 0.05, 0.0038170350741115974, 1.0))
     res = plan(task, "optimal", robot="panda", tilt=False, compile=False)
     rounds = res.info["rounds"]
     assert [r["attempt"] for r in rounds[:3]] == ["kkt-error", "filter", "node bands"]
     assert not rounds[1]["success"] and rounds[2]["success"]
     assert res.status.value == "optimal" and res.check.passed and res.info["level_rows"] == "node bands"
     assert res.duration >= plan(task, "scurve").duration * (1 - LEVEL_FASTER_TOL)
+    # (the node bands from the same guess, first or after the cut-short tries: the same optimum,
+    # to the NLP's tolerance)
+    assert res.duration == pytest.approx(first.duration, rel=1e-6)
     # the CLI's summary names the form (the default one it leaves unsaid), and, CasADi having
     # evaluated the NLP (compile=False), says what --compile would do; not for a compiled plan
     at_start = task.replace(start=np.array(res.info["start"]))

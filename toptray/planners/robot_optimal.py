@@ -477,6 +477,18 @@ LAST_RESORT = ("monotone",)
 #: converge for stays as it was: on the steep lift (0.1, 0, 0.3) m the filter try converges (34 s
 #: in all); another form right after the first try took 69 s there
 LEVEL_TRIES = LEVEL_ROWS[1:]
+#: a level NLP's first solve on a line shorter than this [m] tries the node bands
+#: (``LEVEL_TRIES[0]``) first, then the pass's tries with the equalities, then the relaxed band:
+#: on short lines the equalities' tries ran to their 600-iteration caps where the bands converged
+#: (toptray.robot.ocp.LEVEL_ROWS). Measured 2026-12-24 on 8 level plans (tilt=False, compiled),
+#: equalities first against bands first: (0.02, 0, 0) m, 3 mm x 5 cm, mu 1: 17.4 -> 1.4 s;
+#: (0.03, 0.01, 0) m, 4 mm x 0.1 m: 25.4 -> 2.3 s; (0.02, 0, 0.01) m, 5 mm x 8 cm: 18.0 -> 1.1 s;
+#: (0, 0.03, 0) m, 8 mm x 0.2 m: 26.6 -> 1.2 s (the same T* each); (0.01, 0.01, 0) m, 8 mm x
+#: 0.2 m, where the equalities converged: 2.9 -> 3.2 s (T* 0.29 % shorter). On 4.5-8 cm lines,
+#: (0.05, 0, 0), (0.04, 0.02, 0) and (0.08, 0, 0) m, the equalities converged first in 0.9-1.7 s
+#: against 1.9-2.6 s with the bands first; hence 4 cm. On the robot map's 16 level plans (longer
+#: lines) the bands first took 130 s against 100 s (LEVEL_ROWS)
+LEVEL_BANDS_FIRST_BELOW = 0.04
 #: the try of a tilting NLP's first solve from a start after those of its pass failed: every
 #: node's line rows as bands (``LEVEL_ROWS[1]``, "node bands": the tilting NLP has no level rows),
 #: for the reason they help a level NLP: on a short line the intervals collapse to their lower
@@ -564,6 +576,7 @@ def _solve_rounds(ocp, rob, task, q0, w0, h_ref, ramp_max, max_rounds, first_tri
     ``max_rounds`` times); the first solve tries ``first_tries`` (of ROBOT_ATTEMPTS) in turn
     until one converges, every tightening round the primal-dual warm start and then all of
     ROBOT_ATTEMPTS (a level NLP: with the tries of LEVEL_TRIES after those of its first solve,
+    the node bands before them on a line shorter than LEVEL_BANDS_FIRST_BELOW,
     and with LEVEL_WARM_TRY and the node bands after a failed warm start of a round while its
     rows are still equalities, the relaxed band last); once ``budget`` is out of time no further try or round begins, and the
     running solve is stopped (:meth:`toptray.robot.ocp.RobotOCP.solve`).
@@ -600,7 +613,9 @@ def _solve_rounds(ocp, rob, task, q0, w0, h_ref, ramp_max, max_rounds, first_tri
         tries = list(first_tries) if rnd == 0 else list(ROBOT_ATTEMPTS)
         level_solver = tries[0] if tries else None  # (the solver of the tries of LEVEL_TRIES)
         equalities = ocp.level and level_rows == LEVEL_ROWS[0]
-        if rnd == 0 and tries:
+        if rnd == 0 and tries and ocp.level and task.distance < LEVEL_BANDS_FIRST_BELOW:
+            tries = [LEVEL_TRIES[0]] + tries + list(LEVEL_TRIES[1:])  # (LEVEL_BANDS_FIRST_BELOW)
+        elif rnd == 0 and tries:
             tries += LEVEL_TRIES if ocp.level else TILTING_TRIES
         elif rnd > 0 and equalities:
             # (see LEVEL_WARM_TRY: the node bands first, from the warm start and then primal;
