@@ -132,3 +132,21 @@ def test_by_default_the_tray_nlp_is_compiled_where_a_compiler_works(tmp_path, mo
     assert len(list(tmp_path.glob("tray_stage_*.so"))) == len(COMPILED_TRAY_FUNCTIONS)
     assert mine.duration == without.duration
     assert np.array_equal(mine.trajectory.sample_1khz().position, without.trajectory.sample_1khz().position)
+
+
+def test_a_cache_that_cannot_be_written_falls_back_by_default_and_is_named_when_asked_for(
+        tmp_path, monkeypatch, capsys, fresh_ocps):
+    """TOPTRAY_CACHE below a regular file (no folder can be made there; root ignores file
+    modes, so a read-only folder would not do): the default plan is made with CasADi's
+    evaluation and MUMPS, what a machine without a compiler gets; --compile gives exit 2 naming
+    the folder, not a traceback or another file's error."""
+    from toptray import compiled
+
+    blocker = tmp_path / "a-file"
+    blocker.write_text("")
+    monkeypatch.setenv("TOPTRAY_CACHE", str(blocker / "cache"))
+    monkeypatch.setattr(compiled, "_IF_POSSIBLE_FAILED", set())
+    res = plan(paper_task(), "optimal")
+    assert res.ok and res.info["derivatives"] == "sx" and res.info["linear_solver"] == "mumps"
+    code, out, err = run(["plan", "--compile"], capsys)
+    assert code == 2 and out == "" and str(blocker / "cache") in err and "Traceback" not in err

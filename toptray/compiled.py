@@ -23,6 +23,7 @@ Cache folder: ``$TOPTRAY_CACHE`` or ``~/.cache/toptray``. Compiler: ``$CC`` or `
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import os
 import subprocess
@@ -55,6 +56,21 @@ class CompileError(RuntimeError):
 
 def cache_dir() -> Path:
     return Path(os.environ.get("TOPTRAY_CACHE") or Path.home() / ".cache" / "toptray")
+
+
+@contextlib.contextmanager
+def building_in_cache():
+    """A temporary folder in the cache (made if missing) to build a library in: an OSError
+    there (a cache that cannot be written, a full disk) is a :class:`CompileError` naming the
+    folder, so that it is handled as a failed compile (the defaults fall back, an explicit
+    request gives exit 2), not reported as some other file's failure."""
+    folder = cache_dir()
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        with tempfile.TemporaryDirectory(dir=folder) as tmp:
+            yield Path(tmp)
+    except OSError as exc:
+        raise CompileError(f"cannot build in the cache folder {folder} ({exc})") from exc
 
 
 def cpu_identity() -> str | None:
@@ -121,7 +137,6 @@ def cached_or_compiled(names: list[str], keys: list[bytes], build) -> list[ca.Fu
     compiled into the cache first. So a plan that finds them cached does not build their
     expression graphs at all. Raises :class:`CompileError`."""
     folder = cache_dir()
-    folder.mkdir(parents=True, exist_ok=True)
     cc = os.environ.get("CC", "cc")
     native = NATIVE_FLAGS if cpu_identity() is not None else ()
     libraries = _libraries(names, keys)
@@ -131,10 +146,10 @@ def cached_or_compiled(names: list[str], keys: list[bytes], build) -> list[ca.Fu
     if [fn.name() for fn in functions] != list(names):
         raise ValueError(f"build() made {[fn.name() for fn in functions]}, not {list(names)}")
     jobs = []
-    with tempfile.TemporaryDirectory(dir=folder) as tmp:
+    with building_in_cache() as tmp:
         for fn, lib in zip(functions, libraries):
             if not lib.exists():
-                src = _source(fn, tmp)
+                src = _source(fn, str(tmp))
                 part = Path(tmp) / lib.name
                 jobs.append((_start(cc, [*native, *FLAGS], src, part), src, part, lib))
         if jobs:

@@ -46,10 +46,9 @@ from __future__ import annotations
 
 import ctypes
 import os
-import tempfile
 from pathlib import Path
 
-from .compiled import CompileError, _start, cache_dir, cpu_identity, library_name
+from .compiled import CompileError, _start, building_in_cache, cache_dir, cpu_identity, library_name
 
 #: the linear solvers of :func:`toptray.ocp.get_ocp` (``"auto"``: ``"ldl"`` where the system's
 #: C compiler builds it, else ``"mumps"``; see :func:`resolve`)
@@ -88,11 +87,9 @@ def ldl_library(build: bool) -> Path | None:
         return lib
     if not build:
         return None
-    folder = cache_dir()
-    folder.mkdir(parents=True, exist_ok=True)
     cc = os.environ.get("CC", "cc")
-    with tempfile.TemporaryDirectory(dir=folder) as tmp:
-        part = Path(tmp) / lib.name
+    with building_in_cache() as tmp:
+        part = tmp / lib.name
         proc = _start(cc, list(FLAGS), SOURCE, part, LIBS)
         _, err = proc.communicate()
         if proc.returncode != 0:
