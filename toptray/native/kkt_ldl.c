@@ -48,7 +48,6 @@
 
 typedef struct {
     int n, nnz;           /* order of K, entries of its upper triangle as given */
-    const int *ia, *ja;   /* K's pattern (IPOPT's arrays, 1-based) */
     int *perm, *iperm;    /* perm[new] = old, iperm[old] = new */
     int *Ap, *Ai, *map;   /* permuted upper triangle in CSC, diagonal first in each column;
                              map[p] = slot of K's entry p */
@@ -58,7 +57,7 @@ typedef struct {
     int *Rp, *Ri;         /* the columns of row k of L in the order they are eliminated */
     double *Lx, *D, *Dinv;
     signed char *sign, *mark;
-    int *iwork;           /* 3 n */
+    int *iwork;           /* 2 n */
     double *y, *r, *x;    /* n each */
     int neg;              /* negative pivots of the last factorization */
 } Factor;
@@ -212,11 +211,11 @@ static void factor_free(Factor *f) {
 static Factor *analyse(int n, const int *ia, const int *ja, const double *a) {
     Factor *f = calloc(1, sizeof(Factor));
     if (!f) return NULL;
-    f->n = n; f->nnz = ia[n] - 1; f->ia = ia; f->ja = ja;
+    f->n = n; f->nnz = ia[n] - 1;
     f->perm = malloc((size_t)n * sizeof(int)); f->iperm = malloc((size_t)n * sizeof(int));
     f->Ap = calloc((size_t)n + 1, sizeof(int)); f->map = malloc((size_t)(f->nnz + 1) * sizeof(int));
     f->etree = malloc((size_t)n * sizeof(int)); f->Lnz = calloc(n, sizeof(int));
-    f->Lp = malloc(((size_t)n + 1) * sizeof(int)); f->iwork = malloc(3 * (size_t)n * sizeof(int));
+    f->Lp = malloc(((size_t)n + 1) * sizeof(int)); f->iwork = malloc(2 * (size_t)n * sizeof(int));
     f->D = malloc((size_t)n * sizeof(double)); f->Dinv = malloc((size_t)n * sizeof(double));
     f->sign = malloc(n); f->mark = calloc(n, 1);
     f->y = calloc(n, sizeof(double)); f->r = malloc((size_t)n * sizeof(double)); f->x = malloc((size_t)n * sizeof(double));
@@ -410,7 +409,6 @@ void pardiso(void *pt, const int *maxfct, const int *mnum, const int *mtype, con
     }
     Factor *f = *handle;
     if (!f) { *error = -1; return; }
-    f->ia = ia; f->ja = ja;
     if (ph == 12 || ph == 13 || ph == 22 || ph == 23) {
         if (factorize(f, a) != 0) { *error = -4; return; } /* IPOPT: singular, regularize */
         iparm[13] = 0;
