@@ -800,8 +800,9 @@ def test_a_free_middle_solve_that_fails_keeps_the_true_cruise_optimum_and_says_w
 def test_the_free_middle_re_solve_tries_the_exact_hessian_first_then_quasi_newton(monkeypatch):
     """The free-middle re-solve's first try (FREE_MIDDLE_FIRST_TRY, the exact Hessian) made to
     stop after one iteration: its round says so (exact Hessian, monotone barrier, not a
-    success), "quasi-newton-near" follows from the same start and converges, and the plan is
-    the free-middle optimum, faster than the true cruise and verified. On the paper's experiment
+    success), "quasi-newton-near" follows from the same start and the free middle converges (from
+    there, or from its stall polished by the exact-Hessian warm start), and the plan is the
+    free-middle optimum, faster than the true cruise and verified. On the paper's experiment
     itself the first try converges (the measurement that chose it, toptray.ocp.NEAR_ATTEMPTS)."""
     import toptray.ocp as ocp_mod
     import toptray.planners.optimal as opt_mod
@@ -822,6 +823,9 @@ def test_the_free_middle_re_solve_tries_the_exact_hessian_first_then_quasi_newto
     assert res.status is Status.OPTIMAL and res.check.passed
     free = [r for r in res.info["rounds"] if r["start"] == opt_mod.FREE_MIDDLE_START]
     assert free[0]["attempt"] == first and not free[0]["success"] and free[0]["iterations"] == 1
-    assert free[1]["attempt"] == ocp_mod.NEAR_FALLBACK[first] == "quasi-newton-near" and free[1]["success"]
+    assert free[1]["attempt"] == ocp_mod.NEAR_FALLBACK[first] == "quasi-newton-near"
     assert free[1]["hessian"] == "limited-memory"
+    assert free[1]["success"] or (free[1]["status"] == ocp_mod.ACCEPTABLE_STATUS
+                                  and free[2]["attempt"] == opt_mod.STALL_POLISH and free[2]["success"])
+    assert free[-1]["success"]
     assert res.info["middle"]["free"] is True and res.duration < res.info["middle"]["true_cruise_duration"]

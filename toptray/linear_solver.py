@@ -100,11 +100,23 @@ def ldl_library(build: bool) -> Path | None:
     return lib
 
 
+#: IPOPT's refinement steps of the primal-dual system made after every solve with the LDLᵀ,
+#: whatever its residual (IPOPT's default: 1; it still checks the residual of every solve and
+#: refines as long as it is above ``residual_ratio_max``, 1e-10). The library refines each solve
+#: against the unregularized K itself (to a backward error of 1e-15), so the step IPOPT adds is
+#: one more solve that changes nothing but the rounding. Measured (2026-12-24, the paper's
+#: experiment, compiled): the default plan's NLP 69 -> 58 ms, the same 23 + 3 + 53 iterations
+#: and T* (1.268131 s); IPOPT's back solves in the free-middle re-solve 11 -> 5 ms
+LDL_MIN_REFINEMENT_STEPS = 0
+
+
 def ipopt_options(lib: Path | None) -> dict:
-    """IPOPT's options for the LDLᵀ library ``lib``; none (MUMPS, IPOPT's default) for None."""
+    """IPOPT's options for the LDLᵀ library ``lib`` (with :data:`LDL_MIN_REFINEMENT_STEPS`); none
+    (MUMPS, IPOPT's default) for None."""
     if lib is None:
         return {}
-    return {"ipopt.linear_solver": "pardiso", "ipopt.pardisolib": str(lib)}
+    return {"ipopt.linear_solver": "pardiso", "ipopt.pardisolib": str(lib),
+            "ipopt.min_refinement_steps": LDL_MIN_REFINEMENT_STEPS}
 
 
 def resolve(linear_solver: str) -> Path | None:
