@@ -139,6 +139,61 @@ def test_ldl_reuses_its_ordering_for_a_pattern_and_not_for_another(ldl):
         ldl.free(55)
 
 
+@pytest.fixture(scope="module")
+def ldl_predicting():
+    try:
+        path = ldl_library(build=True, predict=True)
+    except CompileError as exc:
+        pytest.skip(f"no C compiler: {exc}")
+    return LdlCalls(ctypes.CDLL(str(path)))
+
+
+def eigen_inertia(K):
+    eig = np.linalg.eigvalsh(K)
+    return int(np.sum(eig > 0)), int(np.sum(eig < 0))
+
+
+@pytest.mark.parametrize("predicting", [False, True])
+def test_the_predicting_ldl_reports_a_new_matrix_after_a_retried_one_unfactorized(ldl, ldl_predicting, predicting):
+    """IPOPT's sequence of calls (kkt_ldl.c, PREDICT_INERTIA): an iteration's matrix K1 (an
+    indefinite Hessian block) and its retry K1 + delta I on the Hessian block (only the diagonal
+    changed) are factorized, with the inertia of numpy's eigenvalues; the next iteration's K2
+    (the entries off the diagonal changed, the same pattern), after an iteration of two calls,
+    is reported by the predicting variant with all eigenvalues negative and not factorized,
+    yet solved with a backward error below 1e-14 (as in the test above: it is factorized
+    first); its retry K2 + delta I, and a new matrix after an iteration of one call, are
+    factorized again with their true inertia. The plain library reports every matrix's true
+    inertia."""
+    lib = ldl_predicting if predicting else ldl
+    rng = np.random.default_rng(3)
+    n, m = 60, 25
+    K1 = kkt(rng, n, m, indefinite=True)
+    shift = np.diag(np.r_[np.full(n, 10.0 * np.max(np.abs(K1))), np.zeros(m)])
+
+    def changed(K):
+        B = K.copy()
+        B[np.nonzero(K)] *= rng.uniform(0.5, 2.0, size=np.count_nonzero(K))
+        return np.triu(B) + np.triu(B, 1).T
+
+    K2 = changed(K1)
+    K3 = changed(K2)
+    K4 = changed(K3)
+    assert eigen_inertia(K1)[1] > m, "test matrix: its unperturbed inertia must be wrong"
+    assert lib.call(11, K1)[0] == 0
+    expected = [(K1, False), (K1 + shift, False), (K2, True), (K2 + shift, False), (K3, True), (K4, False)]
+    for K, predicted in expected:
+        assert lib.call(22, K)[0] == 0
+        inertia = (lib.iparm[21], lib.iparm[22])
+        if predicted and predicting:
+            assert inertia == (0, n + m)
+            b = rng.normal(size=n + m)
+            err, x = lib.call(33, K, b)
+            assert err == 0 and backward_error(K, x[:, 0], b) <= 1e-14
+        else:
+            assert inertia == eigen_inertia(K)
+    lib.free(n + m)
+
+
 def test_the_paper_experiment_with_the_ldl_is_the_mumps_plan():
     """The paper's experiment planned with toptray's LDLᵀ and with MUMPS: both optimal and
     verified at 1 kHz, the same number of iterations in each round and the same T* to 1e-9

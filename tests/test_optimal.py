@@ -811,6 +811,10 @@ def test_the_free_middle_re_solve_tries_the_exact_hessian_first_then_quasi_newto
     free = [r for r in default.info["rounds"] if r["start"] == opt_mod.FREE_MIDDLE_START]
     assert free[0]["attempt"] == opt_mod.FREE_MIDDLE_FIRST_TRY == "newton-near" and free[0]["success"]
     assert free[0]["hessian"] == "exact" and free[0]["barrier"] == "monotone"
+    # (toptray.ocp.PREDICTED_INERTIA_TRIES: that try only, with toptray's LDLT)
+    ldl = default.info["linear_solver"] == "ldl"
+    assert [r.get("inertia") for r in default.info["rounds"]] == [
+        "predicted" if (ldl and r is free[0]) else None for r in default.info["rounds"]]
 
     first = opt_mod.FREE_MIDDLE_FIRST_TRY
     monkeypatch.setitem(ocp_mod.NEAR_ATTEMPTS, first, {**ocp_mod.NEAR_ATTEMPTS[first], "ipopt.max_iter": 1})

@@ -60,11 +60,21 @@ FLAGS = ("-O2", "-shared", "-fPIC")
 LIBS = ("-lm", "-lpthread")
 
 
-def library_path() -> Path:
-    """Where the compiled library is (or would be) in the cache: named by a hash of the source
-    and the flags (:func:`toptray.compiled.library_name`)."""
-    key = SOURCE.read_bytes() + " ".join(FLAGS + LIBS).encode()
-    return cache_dir() / library_name("kkt_ldl", key, cpu_identity())
+#: the flag of the library's variant that predicts the inertia of an iteration's unperturbed
+#: KKT matrix (the header of kkt_ldl.c): where the iteration before needed IPOPT's Hessian
+#: perturbation, the matrix is reported with a wrong inertia unfactorized, and IPOPT perturbs it
+#: at once. Used for the tries of :data:`toptray.ocp.PREDICTED_INERTIA_TRIES` only (the
+#: measurements there)
+PREDICT_FLAGS = ("-DPREDICT_INERTIA=1",)
+
+
+def library_path(predict: bool = False) -> Path:
+    """Where the compiled library (``predict``: its variant with :data:`PREDICT_FLAGS`) is (or
+    would be) in the cache: named by a hash of the source and the flags
+    (:func:`toptray.compiled.library_name`)."""
+    flags = FLAGS + (PREDICT_FLAGS if predict else ())
+    key = SOURCE.read_bytes() + " ".join(flags + LIBS).encode()
+    return cache_dir() / library_name("kkt_ldl_predict" if predict else "kkt_ldl", key, cpu_identity())
 
 
 def _loads(lib: Path) -> bool:
@@ -78,11 +88,11 @@ def _loads(lib: Path) -> bool:
         return False
 
 
-def ldl_library(build: bool) -> Path | None:
-    """The compiled LDLᵀ library: built into the cache first if it is missing (or does not
-    load) and ``build``; None if it is missing and not ``build``. Raises
-    :class:`~toptray.compiled.CompileError`."""
-    lib = library_path()
+def ldl_library(build: bool, predict: bool = False) -> Path | None:
+    """The compiled LDLᵀ library (``predict``: its variant with :data:`PREDICT_FLAGS`): built
+    into the cache first if it is missing (or does not load) and ``build``; None if it is
+    missing and not ``build``. Raises :class:`~toptray.compiled.CompileError`."""
+    lib = library_path(predict)
     if lib.exists() and _loads(lib):
         return lib
     if not build:
@@ -90,7 +100,7 @@ def ldl_library(build: bool) -> Path | None:
     cc = os.environ.get("CC", "cc")
     with building_in_cache() as tmp:
         part = tmp / lib.name
-        proc = _start(cc, list(FLAGS), SOURCE, part, LIBS)
+        proc = _start(cc, list(FLAGS + (PREDICT_FLAGS if predict else ())), SOURCE, part, LIBS)
         _, err = proc.communicate()
         if proc.returncode != 0:
             raise CompileError(f"{cc} failed on {SOURCE.name}: {err.strip()[:200]}")

@@ -67,9 +67,10 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-from .compiled import renamed, stage_library
+from .compiled import CompileError, renamed, stage_library
 from .deadline import DeadlineExceeded, IterationDeadline, call_with_deadline
 from .linear_solver import ipopt_options as linear_solver_options
+from .linear_solver import ldl_library
 from .linear_solver import resolve as resolve_linear_solver
 from .model import Cylinder, Task
 from .physics import contact_state
@@ -176,6 +177,15 @@ NEAR_ATTEMPTS = {
 }
 #: the try made after a failed near try, before those of ATTEMPTS
 NEAR_FALLBACK = {"newton-near": "quasi-newton-near"}
+#: the tries whose IPOPT solves use the LDLᵀ's variant that predicts the inertia of an
+#: iteration's unperturbed KKT matrix (:data:`toptray.linear_solver.PREDICT_FLAGS`; with
+#: toptray's LDLᵀ only, and where that variant builds). Measured (2026-12-24, compiled): the paper
+#: experiment's "newton-near" 53 -> 44 iterations, the default plan's NLP 59 -> 54 ms, the same
+#: T* (1.268131 s); on the 88 tasks of NEAR_ATTEMPTS NLP 18.0 -> 16.6 s (median ratio 0.93),
+#: 22689 -> 22340 iterations, all optimal, T* within -0.001 % and +0.019 %. For every
+#: exact-Hessian try and warm start instead: 18.0 -> 18.5 s, 24124 iterations (the true-cruise
+#: warm starts' iterations scattered, up to a 1000-iteration cap where they had taken 45)
+PREDICTED_INERTIA_TRIES = ("newton-near",)
 #: the tries with the monotone barrier update (their rounds say so: ``barrier``)
 MONOTONE_TRIES = ("monotone", "newton-near")
 
@@ -609,6 +619,7 @@ class TrayOCP:
             opts.update(linear_solver_options(ldl))
         self._nlp, self._opts = nlp, opts
         self._warm_solver = self._robust_solver = None
+        self._predicting_library = None  # (predicts_inertia: its path, or False where it does not build)
         self._attempt_solvers = {"newton": self.solver}
         if solver == "ipopt":
             self.attempt_solver(next(iter(ATTEMPTS)))  # the first try of every start: built with the NLP
@@ -802,8 +813,23 @@ class TrayOCP:
             return self.robust_solver
         if attempt not in self._attempt_solvers:
             name = "tray_ocp_" + attempt.replace("-", "_")
-            self._attempt_solvers[attempt] = solver_variant(name, self._nlp, self._opts, tries[attempt])
+            extra = dict(tries[attempt])
+            if self.predicts_inertia(attempt):
+                extra["ipopt.pardisolib"] = str(self._predicting_library)
+            self._attempt_solvers[attempt] = solver_variant(name, self._nlp, self._opts, extra)
         return self._attempt_solvers[attempt]
+
+    def predicts_inertia(self, attempt: str) -> bool:
+        """Whether the try ``attempt``'s solves use the LDLᵀ's inertia-predicting variant
+        (:data:`PREDICTED_INERTIA_TRIES`; IPOPT with toptray's LDLᵀ, where the variant builds)."""
+        if attempt not in PREDICTED_INERTIA_TRIES or self.solver_name != "ipopt" or self.linear_solver != "ldl":
+            return False
+        if self._predicting_library is None:
+            try:
+                self._predicting_library = ldl_library(build=True, predict=True)
+            except CompileError:
+                self._predicting_library = False  # (MUMPS's or the plain LDLᵀ's inertia, as before)
+        return bool(self._predicting_library)
 
     def solve(self, params, lbx, ubx, w0, lam_x0=None, lam_g0=None, attempt: str = "quasi-newton",
               time_left: float = np.inf) -> RawSolution:

@@ -22,6 +22,19 @@
  *   Solve:     x = (K + E)^-1 b, then iterative refinement against K itself,
  *              x += (K + E)^-1 (b - K x), until |b - K x|_inf <= REFINE_TOL (|K x|_inf + |b|_inf),
  *              or the residual stops halving, or REFINE_MAX steps.
+ *   Inertia prediction (only where built with -DPREDICT_INERTIA=1, a library of its own): IPOPT
+ *              factorizes each iteration's matrix first unperturbed and, where its inertia is
+ *              wrong, again with the Hessian block perturbed (delta_w I, from a third of the
+ *              last iteration's perturbation), so an iteration that needed the perturbation
+ *              cost two factorizations or more. A factorization call whose entries off the
+ *              diagonal differ from the last call's is a new iteration's (one whose differ only
+ *              on the diagonal: a retry with a perturbation); where the iteration before made
+ *              two or more calls, the new matrix is reported with a wrong inertia (all
+ *              eigenvalues negative) without being factorized, and IPOPT perturbs it at once.
+ *              Should IPOPT solve with such a matrix nonetheless, it is factorized first.
+ *              IPOPT's perturbation then decreases by its factor of 3 an iteration until a
+ *              larger one is needed: the same iteration as IPOPT's, but for a perturbation of
+ *              at most a third of the last one where IPOPT's would have found none needed.
  * No perturbed pivots are reported (IPARM(14) = 0) and no refinement steps (IPARM(7) = 0):
  * IPOPT checks the residuals of its own solves and regularizes the system where they fail.
  * Limitation: without pivoting, a factorization of K with an indefinite Hessian block can grow
@@ -45,6 +58,9 @@
 #define REFINE_MAX 8
 #define REFINE_TOL 1e-15
 #define CACHE_SIZE 32
+#ifndef PREDICT_INERTIA
+#define PREDICT_INERTIA 0
+#endif
 
 typedef struct {
     int n, nnz;           /* order of K, entries of its upper triangle as given */
@@ -60,6 +76,9 @@ typedef struct {
     int *iwork;           /* 2 n */
     double *y, *r, *x;    /* n each */
     int neg;              /* negative pivots of the last factorization */
+    double *last;         /* PREDICT_INERTIA: the values of the last factorization call (nnz) */
+    int calls;            /* ... calls since the last new matrix (-1: none yet) */
+    int stale;            /* ... the matrix was reported, not factorized */
 } Factor;
 
 static struct { uint64_t hash; int n; int *perm; } cache[CACHE_SIZE];
@@ -204,7 +223,7 @@ static void factor_free(Factor *f) {
     free(f->perm); free(f->iperm); free(f->Ap); free(f->Ai); free(f->map); free(f->Ax);
     free(f->etree); free(f->Lnz); free(f->Lp); free(f->Li); free(f->Lx); free(f->D); free(f->Dinv);
     free(f->sign); free(f->mark); free(f->iwork); free(f->y); free(f->r); free(f->x);
-    free(f->Kp); free(f->Kj); free(f->Rp); free(f->Ri);
+    free(f->Kp); free(f->Kj); free(f->Rp); free(f->Ri); free(f->last);
     free(f);
 }
 
@@ -264,7 +283,12 @@ static Factor *analyse(int n, const int *ia, const int *ja, const double *a) {
     f->Li = malloc((nL + 1) * sizeof(int)); f->Lx = malloc((nL + 1) * sizeof(double));
     f->Rp = malloc(((size_t)n + 1) * sizeof(int)); f->Ri = malloc((nL + 1) * sizeof(int));
     f->Kp = malloc(((size_t)n + 1) * sizeof(int)); f->Kj = malloc(((size_t)f->nnz + 1) * sizeof(int));
-    if (!f->Li || !f->Lx || !f->Rp || !f->Ri || !f->Kp || !f->Kj) { factor_free(f); return NULL; }
+    f->calls = -1;
+    if (PREDICT_INERTIA) f->last = malloc(((size_t)f->nnz + 1) * sizeof(double));
+    if (!f->Li || !f->Lx || !f->Rp || !f->Ri || !f->Kp || !f->Kj || (PREDICT_INERTIA && !f->last)) {
+        factor_free(f);
+        return NULL;
+    }
     for (int i = 0; i <= n; i++) f->Kp[i] = ia[i] - 1;
     for (int p = 0; p < f->nnz; p++) f->Kj[p] = ja[p] - 1;
     /* the symbolic factorization: row k of L (its pattern by walks up the elimination tree from
@@ -383,6 +407,20 @@ static void solve(Factor *f, const double *a, double *b) {
     for (int i = 0; i < n; i++) { b[i] = x[i]; t[i] = 0.0; }
 }
 
+/* PREDICT_INERTIA (see the header): whether the factorization call with values a is a new
+ * iteration's matrix after an iteration of two or more calls; remembers a for the next call */
+static int predicted_wrong(Factor *f, const double *a) {
+    int fresh = f->calls < 0;
+    for (int i = 0; i < f->n && !fresh; i++)
+        for (int p = f->Kp[i]; p < f->Kp[i + 1]; p++)
+            if (f->Kj[p] != i && a[p] != f->last[p]) { fresh = 1; break; }
+    memcpy(f->last, a, (size_t)f->nnz * sizeof(double));
+    int predict = fresh && f->calls >= 2;
+    if (fresh) f->calls = 0;
+    f->calls++;
+    return predict;
+}
+
 /* ---- the Pardiso calling convention as IPOPT's interface uses it ---- */
 
 void pardiso_ipopt_newinterface(void) {}
@@ -410,12 +448,24 @@ void pardiso(void *pt, const int *maxfct, const int *mnum, const int *mtype, con
     Factor *f = *handle;
     if (!f) { *error = -1; return; }
     if (ph == 12 || ph == 13 || ph == 22 || ph == 23) {
+        if (PREDICT_INERTIA && predicted_wrong(f, a) && ph == 22) {
+            f->stale = 1;
+            iparm[13] = 0;
+            iparm[21] = 0;
+            iparm[22] = f->n;
+            return;
+        }
+        f->stale = 0;
         if (factorize(f, a) != 0) { *error = -4; return; } /* IPOPT: singular, regularize */
         iparm[13] = 0;
         iparm[21] = f->n - f->neg;
         iparm[22] = f->neg;
     }
     if (ph == 13 || ph == 23 || ph == 33) {
+        if (f->stale) {
+            f->stale = 0;
+            if (factorize(f, a) != 0) { *error = -4; return; }
+        }
         for (int k = 0; k < *nrhs; k++) solve(f, a, b + (size_t)k * f->n);
         iparm[6] = 0;
     }

@@ -13,7 +13,9 @@ Procedure:
    :data:`toptray.ocp.QUASI_NEWTON_MAX_ITER` iterations), the exact Hessian, the exact Hessian
    with the monotone barrier update (:meth:`toptray.ocp.TrayOCP.attempt_solver` has the
    measurements behind the order). Every IPOPT round carries ``"attempt"`` and ``"hessian"``
-   (``"limited-memory"`` or ``"exact"``; the monotone one also ``"barrier": "monotone"``).
+   (``"limited-memory"`` or ``"exact"``; the monotone ones also ``"barrier": "monotone"``, those
+   whose linear solver predicts the inertia ``"inertia": "predicted"``,
+   :data:`toptray.ocp.PREDICTED_INERTIA_TRIES`).
    A limited-memory BFGS try can stall near an optimum, crawling along a flat valley; IPOPT's
    acceptable termination is set to detect that (:data:`toptray.ocp.STALL_ACCEPTABLE`), the
    try is reported as not converged and the point is finished by the exact-Hessian primal-dual
@@ -353,6 +355,8 @@ def _solve_from(task, ocp, start_name, ref_traj, ref_info, tilt, roll, max_round
                 extra["hessian"] = "limited-memory" if quasi_newton else "exact"
                 if attempt in MONOTONE_TRIES and not warm:
                     extra["barrier"] = "monotone"
+                if not warm and ocp.predicts_inertia(attempt):
+                    extra["inertia"] = "predicted"  # (toptray.ocp.PREDICTED_INERTIA_TRIES)
             # (an acceptable point is never a success, toptray.ocp.converged)
             # (and a try at its iteration cap: its last iterate is finished the same way)
             stalled = quasi_newton and sol.return_status in (ACCEPTABLE_STATUS, CAP_STATUS)
