@@ -7,7 +7,7 @@ import pytest
 from conftest import LINES, level_limits_closed_form, line_task, ruckig_duration
 from toptray import Status, check_csv, paper_task, plan
 from toptray.model import Cylinder, Limits, Task
-from toptray.ocp import NX, exact_phase_layout, get_ocp
+from toptray.ocp import NX, MotionScales, exact_phase_layout, get_ocp
 from toptray.planners.optimal import (DEFAULT_N, EXACT_START, ITERATION_BUDGET, MAX_ROUNDS, NEVER_SLOWER_TOL,
                                      STEEP_LINES, TIME_LIMIT, Budget, _reference_plan, _solve_from, steep_line)
 from toptray.planners.paper import plan_paper
@@ -214,6 +214,50 @@ def test_a_rolled_start_comes_back_level_sideways(name):
     assert np.max(np.abs(traj.roll.x)) < 1e-5
     assert traj.duration >= roll_free.duration * (1 - 1e-9)
     assert traj.duration <= roll_free.duration * (1 + NEVER_SLOWER_TOL)
+
+
+@pytest.mark.parametrize("name", ["paper", "up45_sideways"])
+def test_the_free_middle_keeps_the_roll_at_zero_and_a_rolled_start_comes_back(name, monkeypatch):
+    """The free-middle re-solve of a true-cruise optimum without roll keeps the roll at zero
+    (FREE_MIDDLE_FIXES_ZERO_ROLL; info["middle"]["roll"] False): a KKT point of the problem with
+    the roll free, by the mirror symmetry of the task. Shown two ways: (1) with the roll left free
+    (the switch off) the re-solve's iterates keep it exactly at zero, to the same optimum
+    (1e-7 relative: two iterate sequences to IPOPT's tolerance of 1e-9 on the scaled problem;
+    measured 3.7e-9 and 4.0e-9); (2) from that optimum rolled by up to 5 deg, the free problem
+    with the roll free converges back to a plan without roll (1e-3 deg, as the rolled-start test
+    above; measured below 1e-12 deg), no faster than the plan (the roll does not pay there
+    either; measured 4e-9 slower, the roll-free iterates' optimum)."""
+    import toptray.planners.optimal as opt_mod
+
+    task = line_task(name)
+    fixed = plan(task, "optimal")
+    assert fixed.info["middle"]["free"] is True and fixed.info["middle"]["roll"] is False
+    assert fixed.info["max_roll_deg"] == 0.0
+    monkeypatch.setattr(opt_mod, "FREE_MIDDLE_FIXES_ZERO_ROLL", False)
+    free = plan(task, "optimal")
+    assert free.info["middle"]["free"] is True and free.info["middle"]["roll"] is True
+    assert free.info["max_roll_deg"] == 0.0
+    assert abs(free.duration / fixed.duration - 1) <= 1e-7
+    monkeypatch.undo()
+
+    ocp = get_ocp(DEFAULT_N)
+    ref_name, ref_traj, ref_info = _reference_plan(task)
+    budget = Budget(TIME_LIMIT, ITERATION_BUDGET)
+    tc = _solve_from(task, ocp, ref_name, ref_traj, ref_info, True, True, MAX_ROUNDS, budget)
+    (traj0, sol0, _, margin, limits, _), record, ocp_free = opt_mod._free_the_middle(
+        task, ocp, True, MAX_ROUNDS, budget, tc[:5] + (None,), tc[5], [], "auto")
+    assert record["free"] and record["roll"] is False and not opt_mod.rolls(sol0)
+    w0 = _rolled(ocp_free, sol0, np.radians(5.0))
+    h_ref, _, ramp_max = tc[5]
+    scale = MotionScales.from_plan(tc[0].progress, tc[0].lean, task.limits, quantities=opt_mod.FREE_MIDDLE_SCALES)
+    traj, sol, rounds, _, _, _ = _solve_from(
+        task, ocp_free, "rolled", None, None, True, True, MAX_ROUNDS, Budget(TIME_LIMIT, ITERATION_BUDGET),
+        initial=(w0, h_ref, scale, ramp_max), free_middle=True, tightened_bounds=(margin, limits),
+        first_attempt=opt_mod.FREE_MIDDLE_FIRST_TRY)
+    assert rounds[-1]["success"], rounds
+    assert np.degrees(np.max(np.abs(sol.X[:, 6]))) < 1e-3
+    assert traj.duration >= traj0.duration * (1 - 1e-9)
+    assert traj.duration <= traj0.duration * (1 + NEVER_SLOWER_TOL)
 
 
 def test_paper_experiment_reductions():

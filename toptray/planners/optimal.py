@@ -599,6 +599,33 @@ FREE_MIDDLE_SOLVERS = ("ipopt",)
 FREE_MIDDLE_FIRST_TRY = "newton-near"
 
 
+def rolls(sol) -> bool:
+    """Whether the solution ``sol`` (a :class:`toptray.ocp.RawSolution`) rolls the tray at all:
+    any roll angle, rate, acceleration or jerk not exactly zero."""
+    return bool(np.any(sol.X[:, 6:9] != 0.0) or np.any(sol.U[:, 2] != 0.0))
+
+
+#: the free-middle re-solve of a true-cruise optimum without roll (:func:`rolls`, exactly zero:
+#: every start is level about the line, and so stay the iterates, below) keeps the roll at zero
+#: (the bounds of the roll variables zero; IPOPT keeps them, its bounds relaxed by 1e-8, since
+#: fixing them would leave fewer free variables than equality constraints). Why this is the
+#: same problem: every task is mirror-symmetric about the vertical plane of its line, and the
+#: roll is odd under that mirror, so at a plan without roll the Lagrangian's gradient in the roll
+#: variables is zero and its Hessian has no terms coupling them to the others: a KKT point with
+#: the roll fixed at zero is one with the roll free, and IPOPT's iterates from a plan without
+#: roll keep it at zero (measured: the largest roll of every plan on the 88 tasks of
+#: toptray.ocp.NEAR_ATTEMPTS 0.0 exactly). What it saves: the roll block's curvature, uncoupled
+#: but indefinite, made IPOPT perturb the whole Hessian in almost every iteration (the paper
+#: experiment's re-solve: 43 of its 45 iterations perturbed, 23 of 40 with the roll at zero,
+#: whose barrier terms make that block positive definite). Measured (2026-12-24, compiled): the
+#: paper experiment's free-middle re-solve 44 -> 39 iterations (28 -> 23-24 ms), T* the same to
+#: 4e-9; on the 88 tasks NLP 16.8 -> 15.4 s (median ratio 0.96), 22340 -> 19826 iterations, all
+#: optimal, T* -0.0007 % on average (-0.051 % to +0.005 %).
+#: ``info["middle"]["roll"]`` says whether the re-solve's roll was free (False: free wherever the
+#: plan's is, as before)
+FREE_MIDDLE_FIXES_ZERO_ROLL = True
+
+
 def _free_the_middle(task, ocp, roll, max_rounds, budget, best, unit, all_rounds, derivatives):
     """The converged optimum ``best`` (a tuple of :func:`_plan_on_mesh`), re-solved with the
     middle free instead of a true cruise (``free_middle`` of :meth:`toptray.ocp.TrayOCP.bounds`),
@@ -613,7 +640,10 @@ def _free_the_middle(task, ocp, roll, max_rounds, budget, best, unit, all_rounds
     free problem, it cannot end slower than that optimum unless it fails, and then the
     true-cruise optimum is kept."""
     traj0 = best[0]
-    record = {"free": False, "true_cruise_duration": traj0.duration, "intervals": FREE_MIDDLE_INTERVALS}
+    # (the roll stays at zero where the true-cruise optimum has none: FREE_MIDDLE_FIXES_ZERO_ROLL)
+    roll = roll and (rolls(best[1]) or not FREE_MIDDLE_FIXES_ZERO_ROLL)
+    record = {"free": False, "true_cruise_duration": traj0.duration, "intervals": FREE_MIDDLE_INTERVALS,
+              "roll": roll}
     if budget.spent:
         record["note"] = "not run: budget spent"
         return best, record, ocp
