@@ -100,10 +100,11 @@ def kkt(rng, n, m, indefinite=False, zero_diagonal_primal=0):
 @pytest.mark.parametrize("seed", range(6))
 def test_ldl_solves_kkt_systems_like_lapack_and_counts_their_inertia(ldl, seed):
     """K x = b solved with a backward error |K x - b|_inf / (|K|_inf |x|_inf + |b|_inf) below
-    1e-14 (the library refines each solve against K itself to 1e-15 in the same measure; the
+    1e-12 (the library refines each solve against K itself to 1e-13 in the same measure; the
     factor 10 for numpy's own rounding of the residual), and as numpy.linalg.solve (LAPACK's LU
-    with partial pivoting) to within 1e-13 cond(K) relative (two backward-stable solutions
-    differ by at most about cond(K) times their backward errors); the inertia (IPOPT's
+    with partial pivoting) to within 1e-11 cond(K) relative (two backward-stable solutions
+    differ by at most about cond(K) times their backward errors, here up to 1e-13, times a
+    factor of the matrix's order for the norms); the inertia (IPOPT's
     iparm[21], iparm[22]) equals the count of the signs of numpy's eigenvalues, for positive
     definite and for indefinite Hessian blocks (the second is what IPOPT's inertia correction
     relies on), with and without primal rows that have no diagonal entry. Two right-hand sides
@@ -116,16 +117,16 @@ def test_ldl_solves_kkt_systems_like_lapack_and_counts_their_inertia(ldl, seed):
     assert assume_regular, "test matrix too close to singular"
     b = rng.normal(size=(n + m, 2))
     x, inertia = ldl.solve(K, b)
-    assert backward_error(K, x, b) <= 1e-14
+    assert backward_error(K, x, b) <= 1e-12
     ref = np.linalg.solve(K, b)
-    assert np.max(np.abs(x - ref)) <= 1e-13 * np.linalg.cond(K) * np.max(np.abs(ref))
+    assert np.max(np.abs(x - ref)) <= 1e-11 * np.linalg.cond(K) * np.max(np.abs(ref))
     assert inertia == (int(np.sum(eig > 0)), int(np.sum(eig < 0)))
     ldl.free(n + m)
 
 
 def test_ldl_reuses_its_ordering_for_a_pattern_and_not_for_another(ldl):
     """Two matrices of one pattern (the ordering cached after the first analysis) and one of
-    another, analysed in turn: each solved to a backward error below 1e-14 (as above)."""
+    another, analysed in turn: each solved to a backward error below 1e-12 (as above)."""
     rng = np.random.default_rng(7)
     A = kkt(rng, 40, 15)
     B = A.copy()
@@ -135,7 +136,7 @@ def test_ldl_reuses_its_ordering_for_a_pattern_and_not_for_another(ldl):
     for K in (A, B, C, A):
         b = rng.normal(size=55)
         x, _ = ldl.solve(K, b)
-        assert backward_error(K, x[:, 0], b) <= 1e-14
+        assert backward_error(K, x[:, 0], b) <= 1e-12
         ldl.free(55)
 
 
@@ -160,7 +161,7 @@ def test_the_predicting_ldl_reports_a_new_matrix_after_a_retried_one_unfactorize
     changed) are factorized, with the inertia of numpy's eigenvalues; the next iteration's K2
     (the entries off the diagonal changed, the same pattern), after an iteration of two calls,
     is reported by the predicting variant with all eigenvalues negative and not factorized,
-    yet solved with a backward error below 1e-14 (as in the test above: it is factorized
+    yet solved with a backward error below 1e-12 (as in the test above: it is factorized
     first); its retry K2 + delta I, and a new matrix after an iteration of one call, are
     factorized again with their true inertia. The plain library reports every matrix's true
     inertia."""
@@ -188,7 +189,7 @@ def test_the_predicting_ldl_reports_a_new_matrix_after_a_retried_one_unfactorize
             assert inertia == (0, n + m)
             b = rng.normal(size=n + m)
             err, x = lib.call(33, K, b)
-            assert err == 0 and backward_error(K, x[:, 0], b) <= 1e-14
+            assert err == 0 and backward_error(K, x[:, 0], b) <= 1e-12
         else:
             assert inertia == eigen_inertia(K)
     lib.free(n + m)

@@ -39,7 +39,13 @@ iterations), and so did reporting tiny pivots to IPOPT as a singular matrix; the
 exact-Hessian try took the same 59 and 100 iterations with both. Since 2026-12-24 the symbolic
 part of the factorization is done once in the analysis and the refinement's products are summed
 per row: factorization 0.44 -> 0.35 ms, a refined solve 0.30 -> 0.22 ms on the paper
-experiment's KKT matrices (docs/measurements.md).
+experiment's KKT matrices (docs/measurements.md). The refinement stops at a backward error of
+1e-13 (REFINE_TOL; 1e-15 before 2026-12-24, when IPOPT still refined every solve once more
+itself, see LDL_MIN_REFINEMENT_STEPS; IPOPT checks each solve's residual against its own 1e-10):
+on the 88 tasks of toptray.ocp.NEAR_ATTEMPTS, run one after the other, NLP 15.2 -> 13.8 s
+(median ratio 0.93), iterations -3.5 %, all optimal, T* +0.0014 % on average (-0.09 % to
++0.09 %); 1e-12 and 1e-11 gave 13.8 s too, with T* +0.0033 % and +0.0035 % on average. The
+paper experiment's default plan: the same iterations and T*, its first solve 1-1.5 ms shorter.
 """
 
 from __future__ import annotations
@@ -113,7 +119,7 @@ def ldl_library(build: bool, predict: bool = False) -> Path | None:
 #: IPOPT's refinement steps of the primal-dual system made after every solve with the LDLᵀ,
 #: whatever its residual (IPOPT's default: 1; it still checks the residual of every solve and
 #: refines as long as it is above ``residual_ratio_max``, 1e-10). The library refines each solve
-#: against the unregularized K itself (to a backward error of 1e-15), so the step IPOPT adds is
+#: against the unregularized K itself (to a backward error of 1e-13), so the step IPOPT adds is
 #: one more solve that changes nothing but the rounding. Measured (2026-12-24, the paper's
 #: experiment, compiled): the default plan's NLP 69 -> 58 ms, the same 23 + 3 + 53 iterations
 #: and T* (1.268131 s); IPOPT's back solves in the free-middle re-solve 11 -> 5 ms

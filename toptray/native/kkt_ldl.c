@@ -56,7 +56,7 @@
 #define DYNAMIC_EPS 1e-13
 #define DYNAMIC_DELTA 2e-7
 #define REFINE_MAX 8
-#define REFINE_TOL 1e-15
+#define REFINE_TOL 1e-13 /* 1e-15 until 2026-12-24: toptray/linear_solver.py */
 #define CACHE_SIZE 32
 #ifndef PREDICT_INERTIA
 #define PREDICT_INERTIA 0
