@@ -212,6 +212,35 @@ def test_a_crashed_last_robot_start_keeps_the_earlier_starts_iterate(monkeypatch
     assert {r["start"] for r in res.info["rounds"]} == {"paper", "scurve"}
 
 
+def test_a_robot_try_that_crashes_after_an_unconverged_one_keeps_that_iterate(monkeypatch):
+    """Within one solve of the robot NLP: the first try ends without converging (its real
+    iterate, reported as stopped at the cap) and every further try crashes (NaN, claiming
+    success). The plan is that first try's iterate, labelled as not converged and judged by the
+    check (its rounds say which iterate was kept), not 'no usable iterate'."""
+    import toptray.robot.ocp as robot_ocp
+
+    real, first = robot_ocp.RobotOCP.solve, {}
+
+    def first_try_unconverged_then_nan(self, *args, **kwargs):
+        # (each NLP's first real solve stands for all its first tries: the test is of what the
+        # planner does with them, and the robot NLP's solves are slow)
+        out = first[id(self)] if id(self) in first else first.setdefault(id(self), real(self, *args, **kwargs))
+        warm = len(args) > 5 and args[5] is not None or kwargs.get("lam") is not None
+        if kwargs.get("attempt", "kkt-error") == "kkt-error" and not warm:
+            return {**out, "success": False, "status": "Maximum_Iterations_Exceeded"}
+        nan = np.full(out["w"].size, np.nan)
+        return {**out, "w": nan, "X": np.full(out["X"].shape, np.nan), "U": np.full(out["U"].shape, np.nan),
+                "success": True, "status": "Solve_Succeeded"}
+
+    monkeypatch.setattr(robot_ocp.RobotOCP, "solve", first_try_unconverged_then_nan)
+    res = plan(paper_task(), "optimal", robot="panda")
+    assert res.trajectory is not None and res.status is not Status.OPTIMAL
+    assert res.check is not None and not res.info["optimal"]
+    assert "did not converge (Maximum_Iterations_Exceeded)" in res.message
+    kept = [r for r in res.info["rounds"] if "the iterate of kkt-error kept" in r["status"]]
+    assert kept and all(r["success"] is False for r in kept)
+
+
 def test_time_limit_stops_a_running_ipopt_solve_and_keeps_its_iterate(monkeypatch):
     """The clock is made to jump past the limit at the second look of the first solve
     (iteration DEADLINE_CHECK_STEP): IPOPT stops there (TIME_UP_STATUS), nothing else

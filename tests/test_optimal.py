@@ -260,6 +260,32 @@ def test_the_free_middle_keeps_the_roll_at_zero_and_a_rolled_start_comes_back(na
     assert traj.duration <= traj0.duration * (1 + NEVER_SLOWER_TOL)
 
 
+def test_a_failed_warm_start_of_a_tightening_round_falls_back_on_the_tries(monkeypatch):
+    """The paper experiment's true cruise needs a tightening round (its 1 kHz contact excess);
+    that round's primal-dual warm start made to stop after one iteration: the round goes on
+    with the tries of ATTEMPTS from the same point (TIGHTENING_TRIES), the first of which
+    converges, and the plan is optimal and verified, as fast as the default one (1e-4: another
+    way to the same tightened optimum and the same free-middle re-solve after it; measured
+    3e-16), not the cold start's or a failure."""
+    import toptray.ocp as ocp_mod
+
+    default = plan(paper_task(), "optimal")
+    tc = [r for r in default.info["rounds"] if r["start"] == "paper"]
+    assert [r["attempt"] for r in tc] == ["quasi-newton", "warm start"], tc
+    monkeypatch.setattr(ocp_mod, "WARM_START_OPTIONS", {**ocp_mod.WARM_START_OPTIONS, "ipopt.max_iter": 1})
+    get_ocp.cache_clear()  # (NLPs whose warm solver was built with the real options)
+    try:
+        res = plan(paper_task(), "optimal")
+    finally:
+        monkeypatch.undo()
+        get_ocp.cache_clear()
+    tc = [r for r in res.info["rounds"] if r["start"] == "paper"]
+    assert [r["attempt"] for r in tc][:3] == ["quasi-newton", "warm start", "quasi-newton"], tc
+    assert not tc[1]["success"] and tc[2]["success"] and tc[2]["margin"] == tc[1]["margin"] > tc[0]["margin"]
+    assert res.status is Status.OPTIMAL and res.check.passed
+    assert abs(res.duration / default.duration - 1) <= 1e-4
+
+
 def test_paper_experiment_reductions():
     """r = 4 mm optimal against r = 3 mm scurve (the paper reports 47.2 % for its planner)."""
     opt4 = plan(paper_task(radius=0.004), "optimal")
@@ -274,13 +300,17 @@ def test_margin_is_respected():
     assert res.check.metrics["max_cop_ratio"] <= 0.9 * (1 + 1e-6)
 
 
-def test_solver_failure_is_loud():
-    """Fault injection: an iteration limit of 2 cannot converge; the result must not be OPTIMAL
-    and a plan that fails the check must not be usable."""
+def test_solver_failure_is_loud(monkeypatch):
+    """Fault injection: an iteration limit of 2 on every try (the tries' own caps included)
+    cannot converge; the result must not be OPTIMAL and a plan that fails the check must not be
+    usable."""
     from toptray import ocp as ocp_mod
     from toptray.planners import optimal as opt_mod
 
-    build = ocp_mod.TrayOCP(6, 1, "ipopt", (("ipopt.max_iter", 2),))
+    two = {"ipopt.max_iter": 2}
+    for tries in ("ATTEMPTS", "NEAR_ATTEMPTS"):
+        monkeypatch.setattr(ocp_mod, tries, {k: {**v, **two} for k, v in getattr(ocp_mod, tries).items()})
+    build = ocp_mod.TrayOCP(6, 1, "ipopt", tuple(two.items()))
     orig = opt_mod.get_ocp
     opt_mod.get_ocp = lambda N, interior, solver, *rest: build
     try:
@@ -351,8 +381,26 @@ def test_level_tray_optimum_is_never_called_optimal_unconfirmed(monkeypatch):
     res = plan(paper_task(), "optimal", warm_start="scurve")
     assert res.status is Status.FEASIBLE and res.ok, res.message
     assert "level-tray optimum" in res.message and "NOT optimal" in res.message
+    assert "the tilted problem from it did not converge (Maximum_Iterations_Exceeded" in res.message
     scurve = plan(paper_task(), "scurve")
     assert res.duration == pytest.approx(scurve.duration, rel=2e-3)  # issue 3's bar for the level-tray optimum
+
+
+def test_a_level_tray_optimum_whose_tilted_re_solve_ends_slower_says_so():
+    """Found by the release property profile (2026-12-24): a 1.9 cm line nearly straight up,
+    a squat object (r = 46 mm, h = 1 cm). The tilted starts converge to plans slower than the
+    S-curve, and the tilted problem solved from the level-tray optimum (the S-curve itself)
+    converges to a slower plan too: the plan is the level-tray optimum, FEASIBLE, and its
+    message says what happened (it said "did not converge (Solve_Succeeded)")."""
+    task = Task(np.array([0.001319162868453407, 0.0011573025846637083, 0.018456432994678085]),
+                Cylinder(0.04633767193585769, 0.010000000000000004, 0.1821302391414757, 1.0),
+                Limits(velocity=0.6, acceleration=26.711146669557742, jerk=29933.530832599383,
+                       angular_velocity=17.83859534277457, angular_acceleration=9.0, angular_jerk=11666.249970493616))
+    res = plan(task, "optimal")
+    assert res.status is Status.FEASIBLE and res.ok, res.message
+    assert "no tilted start converged to a faster plan" in res.message
+    assert "the tilted problem from it converged to a slower plan" in res.message
+    assert res.duration == pytest.approx(plan(task, "scurve").duration, rel=2e-3)  # (the bar above)
 
 
 def test_an_unconfirmed_level_tray_optimum_does_not_replace_a_converged_one_within_the_tolerance(monkeypatch):

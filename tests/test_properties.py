@@ -127,6 +127,8 @@ def judged(task, method, **options):
         assert res.check is not None and res.check.passed, res.check.summary()
         assert res.trajectory is not None and math.isfinite(res.duration) and res.duration > 0
         OUTCOMES[f"{method}: verified, {res.status.value}"] += 1
+        if method == "optimal" and res.status is Status.FEASIBLE:  # (which plans: their reproducers)
+            OUTCOMES[f"  optimal feasible, not shown optimal ({options}): {reproducer(task)}: {res.message[:120]}"] += 1
     else:
         assert res.status in (Status.INFEASIBLE, Status.FAILED)
         assert res.message, "a failure must say why"

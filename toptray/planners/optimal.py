@@ -28,7 +28,9 @@ Procedure:
    bound by the measured ratio rho > 1 + ``TIGHTEN_TARGET``, the planner's own copy of that bound
    is divided by rho ** ``TIGHTEN_OVERSHOOT`` (the contact margin: (1 - F_int) <- (1 - F_int) /
    rho ** 1.2), and the problem is
-   re-solved warm from the last solution; at most ``MAX_ROUNDS`` times.
+   re-solved warm from the last solution (should that primal-dual warm start fail, the tries of
+   :data:`toptray.ocp.ATTEMPTS` from the same point, :data:`TIGHTENING_TRIES`); at most
+   ``MAX_ROUNDS`` times.
 4. **Never slower than the analytic plans.** The NLP is non-convex. Should the optimum from the
    requested start be slower than the faster of the ``paper`` and ``scurve`` plans (by more than
    ``NEVER_SLOWER_TOL``; or slower at all than a paper plan that beats the S-curve), it is
@@ -189,6 +191,16 @@ EXACT_RAMP_FACTORS = (1.0, 1.5, 2.0, 3.0)
 #: on average (one task 2.2 %, the others within 0.001 %); the paper's experiment at N = 20
 #: 478 -> 154 iterations (3.2 -> 1.0 s)
 STALL_POLISH = "warm start from stall"
+#: a tightening round whose primal-dual warm start fails makes the tries of
+#: :data:`toptray.ocp.ATTEMPTS` from the same point (the last round's optimum, the tightened
+#: bounds) before the start is given up (as the robot NLP's rounds do). Found by the release
+#: property profile (2026-12-24): a 1.70 m line 80 deg downwards (r = 1 mm, h = 0.37 m,
+#: mu = 1.65, margin 0.22) with the angular velocity limit raised from 2.61 to 3.80 rad/s, whose
+#: paper start's warm start ran to its 1000-iteration cap: the start was lost and the plan
+#: (2.2751 s, from the cold start) 0.68 % slower than with the lower limit (2.2598 s), beyond
+#: the property suite's 0.5 %; with the tries, 94 more iterations of limited-memory BFGS from
+#: there and 2.2582 s
+TIGHTENING_TRIES = True
 #: IPOPT's status of a try stopped at its iteration cap (QUASI_NEWTON_MAX_ITER for the
 #: quasi-Newton tries). Such a last iterate is polished like a stall (STALL_POLISH) before the
 #: next try from the start: measured on 150 wide random tasks, 24449 -> 20039 iterations, T* the
@@ -381,7 +393,9 @@ def _solve_from(task, ocp, start_name, ref_traj, ref_info, tilt, roll, max_round
             pending = ([NEAR_FALLBACK[first_attempt]] if first_attempt in NEAR_FALLBACK else []) + tries
         else:
             sol = solve(tries[0], lam)
-            pending = tries[1:] if (rnd == 0 and ocp.solver_name == "ipopt") else []
+            # (a tightening round, rnd > 0: should its primal-dual warm start fail, the tries of
+            # ATTEMPTS from the same point, TIGHTENING_TRIES)
+            pending = (tries[1:] if rnd == 0 else tries if TIGHTENING_TRIES else []) if ocp.solver_name == "ipopt" else []
         # the further tries of this start (toptray.ocp.ATTEMPTS)
         for attempt in pending:
             if sol.success or spent():
@@ -762,8 +776,12 @@ def _plan_on_mesh(task: Task, N: int, interior: int, solver: str, warm_start: st
                 if polish is not None and polish[0] is not None and polish[2][-1]["success"] \
                         and polish[0].duration <= traj.duration * (1 + NEVER_SLOWER_TOL):
                     traj, sol, rounds, margin, limits, unit = polish
+                elif polish is None:
+                    unconfirmed = "the tilted problem from it was not solved: budget spent"
+                elif polish[0] is not None and polish[2][-1]["success"]:
+                    unconfirmed = f"the tilted problem from it converged to a slower plan ({polish[0].duration:.6f} s)"
                 else:
-                    unconfirmed = ("not run: budget spent" if polish is None else polish[2][-1]["status"])
+                    unconfirmed = f"the tilted problem from it did not converge ({polish[2][-1]['status']})"
             # (after a converged optimum within the tolerance, a level-tray optimum the tilted
             # re-solve did not confirm does not replace it)
             if ok and (best is None or traj.duration < best[0].duration) and not (within and unconfirmed is not None):
@@ -834,8 +852,8 @@ def _plan_on_mesh(task: Task, N: int, interior: int, solver: str, warm_start: st
     elif unconfirmed is not None:
         info["optimal"] = False
         info["not_optimal"] = (
-            f"the plan is the level-tray optimum (the exact S-curve, {traj.duration:.6f} s): the tilted starts did not "
-            f"converge, nor did the tilted problem from the level-tray optimum ({unconfirmed})"
+            f"the plan is the level-tray optimum (the exact S-curve, {traj.duration:.6f} s): no tilted start converged "
+            f"to a faster plan, and {unconfirmed}"
         )
     elif budget.spent:
         info["note_time"] = f"the {limit} ran out"

@@ -625,6 +625,7 @@ def _solve_rounds(ocp, rob, task, q0, w0, h_ref, ramp_max, max_rounds, first_tri
             # a tightening round: the primal-dual warm start first; it can fail where the primal
             # tries (from the same point) do not
             tries = ["warm start"] + tries
+        finite = None  # (the last try of this round that ended with a finite iterate)
         for i, attempt in enumerate(tries):
             level_try = attempt in LEVEL_TRIES  # (a try of another form of the rows: LEVEL_TRIES, TILTING_TRIES)
             warm = attempt in ("warm start", LEVEL_WARM_TRY)
@@ -634,10 +635,18 @@ def _solve_rounds(ocp, rob, task, q0, w0, h_ref, ramp_max, max_rounds, first_tri
                             attempt=solver, position_margin=pos_margin, time_left=budget.time_left, level_rows=rows_form)
             if sol["success"]:
                 level_rows = rows_form  # (the form that converged; unchanged but for a level try)
+            if np.all(np.isfinite(sol["w"])):
+                finite = (sol, attempt, rows_form)
             if sol["success"] or i + 1 == len(tries) or budget.out_of_time:
                 break
             # IPOPT's barrier update can stall on this non-convex problem: the next try (ROBOT_ATTEMPTS)
             rounds.append(record(sol["status"] + f" ({attempt}; re-solved, {tries[i + 1]})", False))
+        if finite is not None and finite[0] is not sol:
+            # the last try crashed (no finite iterate) after one that ended unconverged: that
+            # one's last iterate stays, not a success, for the check to judge (a try's crash is
+            # no reason to show nothing)
+            rounds.append(record(sol["status"] + f" ({attempt}; the iterate of {finite[1]} kept)", False))
+            sol, attempt, rows_form = finite
         rounds.append(record(sol["status"], sol["success"]))
         first_converged = first_converged or (rnd == 0 and sol["success"])
         if not np.all(np.isfinite(sol["w"])):
