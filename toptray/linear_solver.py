@@ -74,12 +74,16 @@ LIBS = ("-lm", "-lpthread")
 PREDICT_FLAGS = ("-DPREDICT_INERTIA=1",)
 
 
+def _flags(predict: bool) -> tuple:
+    """The compiler flags of the library (``predict``: of its variant with :data:`PREDICT_FLAGS`)."""
+    return FLAGS + (PREDICT_FLAGS if predict else ())
+
+
 def library_path(predict: bool = False) -> Path:
     """Where the compiled library (``predict``: its variant with :data:`PREDICT_FLAGS`) is (or
     would be) in the cache: named by a hash of the source and the flags
     (:func:`toptray.compiled.library_name`)."""
-    flags = FLAGS + (PREDICT_FLAGS if predict else ())
-    key = SOURCE.read_bytes() + " ".join(flags + LIBS).encode()
+    key = SOURCE.read_bytes() + " ".join(_flags(predict) + LIBS).encode()
     return cache_dir() / library_name("kkt_ldl_predict" if predict else "kkt_ldl", key, cpu_identity())
 
 
@@ -106,7 +110,7 @@ def ldl_library(build: bool, predict: bool = False) -> Path | None:
     cc = os.environ.get("CC", "cc")
     with building_in_cache() as tmp:
         part = tmp / lib.name
-        proc = _start(cc, list(FLAGS + (PREDICT_FLAGS if predict else ())), SOURCE, part, LIBS)
+        proc = _start(cc, list(_flags(predict)), SOURCE, part, LIBS)
         _, err = proc.communicate()
         if proc.returncode != 0:
             raise CompileError(f"{cc} failed on {SOURCE.name}: {err.strip()[:200]}")
